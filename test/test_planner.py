@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import time
 
 import numpy as np
 import pytest
@@ -16,6 +17,7 @@ from prrr_planner.core.planner import PlannerSettings, RedundancyPlanner
 from prrr_planner.core.spso import spso
 
 MAP3 = ROOT / "config" / "maps" / "radius_map_r3.npz"
+L = 0.11547005383792516           # characteristic length of the shipped robot, m
 
 
 @pytest.fixture(scope="module")
@@ -36,7 +38,7 @@ def random_paths(planner, rng, n):
         else:
             p = np.column_stack([c[0] + np.cumsum(rng.normal(0, 0.03, 8)), c[1] + np.cumsum(rng.normal(0, 0.03, 8)),
                                  np.zeros(8)])
-        X = resample_path(p, planner.map.delta)
+        X = planner.resample(p)
         if planner.coverer.in_domain(X[:, :2]).all():
             paths.append(X)
     return paths
@@ -44,8 +46,9 @@ def random_paths(planner, rng, n):
 
 def test_resample_keeps_vertices_and_spacing():
     p = np.array([[0.1, 0.1, 0.0], [0.3, 0.1, 0.2], [0.3, 0.1, 0.2], [0.3, 0.4, -0.1]])
-    X = resample_path(p, 0.005)
-    steps = np.linalg.norm(np.diff(X[:, :2], axis=0), axis=1)
+    X = resample_path(p, 0.005, L)
+    d = np.diff(X, axis=0)
+    steps = np.maximum(np.linalg.norm(d[:, :2], axis=1), L * np.abs(d[:, 2]))
     assert steps.max() <= 0.005 + 1e-12 and steps.min() > 0
     for v in p:
         assert np.min(np.abs(X - v).sum(axis=1)) < 1e-12
@@ -53,6 +56,23 @@ def test_resample_keeps_vertices_and_spacing():
     np.testing.assert_allclose(X[-1], p[-1])
     assert len(X) == 40 + 60 + 1
     assert np.all(np.diff(X[:41, 2]) >= 0)      # φ interpolated along the first segment
+
+
+def test_resample_splits_rotations_and_turns_the_short_way():
+    # In place: 1 rad is L rad-metres, so it needs ceil(L / δ) steps of at most δ/L rad each.
+    X = resample_path(np.array([[0.6, 0.45, 0.0], [0.6, 0.45, 1.0]]), 0.005, L)
+    assert len(X) == int(np.ceil(L / 0.005)) + 1
+    np.testing.assert_allclose(X[:, :2], [[0.6, 0.45]] * len(X))
+    assert np.abs(np.diff(X[:, 2])).max() <= 0.005 / L + 1e-12
+    np.testing.assert_allclose(X[[0, -1], 2], [0.0, 1.0])
+    # Across ±π: 3.0 -> -3.0 is a turn of 2π - 6 = 0.283 rad, not 6 rad.
+    X = resample_path(np.array([[0.6, 0.45, 3.0], [0.62, 0.45, -3.0]]), 0.005, L)
+    assert np.all(np.diff(X[:, 2]) > 0)
+    assert X[-1, 2] == pytest.approx(2 * np.pi - 3.0)
+    # A path may turn several times in total: 12 steps of +0.6 rad are 7.2 rad, unwrapped.
+    yaw = np.angle(np.exp(1j * 0.6 * np.arange(13)))
+    X = resample_path(np.column_stack([np.linspace(0.5, 0.7, 13), np.full(13, 0.45), yaw]), 0.005, L)
+    assert X[-1, 2] == pytest.approx(7.2) and np.all(np.diff(X[:, 2]) > 0)
 
 
 def test_path_cover_covers_every_trajectory_point(planner, rng):
@@ -110,7 +130,7 @@ def test_long_paths_take_the_sparse_cover_with_the_same_result(planner, rng, mon
 
 
 def test_off_domain_and_turned_points_become_optimization_points(planner):
-    X = resample_path(np.array([[0.5, 0.4, 0.0], [0.6, 0.4, 0.0]]), 0.005)
+    X = resample_path(np.array([[0.5, 0.4, 0.0], [0.6, 0.4, 0.0]]), 0.005, L)
     X = np.vstack([X, [[0.02, 1.05, 0.0]], [[0.55, 0.45, 0.3]]])    # off the domain; turned by 0.3 rad
     cov = planner.coverer.cover(X)
     own = cov.optimization_points[~cov.from_map]
@@ -137,7 +157,7 @@ def test_epsilon_guarantee_end_to_end(planner, rng):
 @pytest.mark.parametrize("growth", [1, 2, None])
 def test_early_termination_accepts_the_same_positions_with_fewer_fes(planner, growth):
     robot = planner.robot
-    X = resample_path(circle((0.6, 0.45), 0.15, 60), planner.map.delta)
+    X = planner.resample(circle((0.6, 0.45), 0.15, 60))
     traces = {}
     for early in (False, True):
         obj = PathObjective(robot, X, early=early, block_growth=growth)
@@ -158,7 +178,7 @@ def test_early_termination_accepts_the_same_positions_with_fewer_fes(planner, gr
 def test_fe_counts_are_exact(planner, monkeypatch):
     """Count every (point, q) pair the criterion is evaluated at, independently of the fitness."""
     robot = planner.robot
-    X = resample_path(circle((0.6, 0.45), 0.1, 30), planner.map.delta)
+    X = planner.resample(circle((0.6, 0.45), 0.1, 30))
     pairs = []
     original = PathObjective.criterion
 
@@ -180,7 +200,10 @@ def test_fe_counts_are_exact(planner, monkeypatch):
 
 def test_plan_is_correct_and_deterministic(planner):
     path = circle((0.6, 0.45), 0.175, 220)
-    a, b = planner.plan(path), planner.plan(path)
+    t0 = time.perf_counter()
+    a = planner.plan(path)
+    wall = time.perf_counter() - t0
+    b = planner.plan(path)
     assert a.success, a.message
     np.testing.assert_array_equal(a.q_r, b.q_r)
     assert a.evaluations == b.evaluations
@@ -196,7 +219,7 @@ def test_plan_is_correct_and_deterministic(planner):
     theta, ok = robot.inverse_kinematics(a.trajectory_points, a.lambdas)
     assert ok.all()
     np.testing.assert_allclose(a.theta, theta)
-    assert a.variant == "c/m" and len(a.optimization_points) < 60 and a.elapsed_s > 0
+    assert a.variant == "c/m" and len(a.optimization_points) < 60 and 0 < a.elapsed_s <= wall
 
 
 @pytest.mark.parametrize("variant", ["u/s", "c/s", "u/m", "c/m"])

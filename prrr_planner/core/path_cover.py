@@ -40,24 +40,46 @@ class PathCover:
     from_map: np.ndarray
 
 
-def resample_path(poses: np.ndarray, spacing: float) -> np.ndarray:
-    """Resample by arc length so consecutive points are at most ``spacing`` m apart.
+def unwrap_yaw(poses) -> np.ndarray:
+    """Poses (N, 3) with φ made continuous: each step turns the short way (|Δφ| ≤ π).
 
-    Keeps every vertex (consecutive duplicates are dropped); φ is interpolated linearly along
-    each segment. Returns X_D of shape (M, 3).
+    A path may still turn several times in total; only the step between consecutive poses is
+    taken modulo 2π, as a user giving yaw angles in (-π, π] means it.
     """
-    p = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    p = np.array(poses, dtype=np.float64).reshape(-1, 3)
+    if len(p):
+        p[:, 2] = np.unwrap(p[:, 2])
+    return p
+
+
+def resample_path(poses: np.ndarray, spacing: float, characteristic_length: float) -> np.ndarray:
+    """Resample so consecutive points are at most ``spacing`` apart in the pose metric (x, y, L·φ).
+
+    φ is first unwrapped (:func:`unwrap_yaw`), so every step turns the short way and by at most
+    ``spacing / L`` rad: an in-place rotation is split like a translation, and the joint-space
+    interpolation between trajectory points stays on the pose's branch of the forward kinematics.
+    Keeps every vertex (consecutive duplicates are dropped); x, y and φ are interpolated linearly
+    along each segment. Returns X_D of shape (M, 3).
+
+    Parameters
+    ----------
+    poses : (N, 3) x [m], y [m], φ [rad].
+    spacing : largest step, m (rotation counted as L·|Δφ|).
+    characteristic_length : L, m (the platform circumradius of J_h's scaling).
+    """
+    p = unwrap_yaw(poses)
     if len(p) > 1:
-        step = np.linalg.norm(np.diff(p, axis=0), axis=1)
+        step = np.abs(np.diff(p, axis=0)).max(axis=1)
         p = p[np.r_[True, step > 0]]
     if len(p) < 2:
         return p.copy()
-    seg = np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1)
+    d = np.diff(p, axis=0)
+    seg = np.maximum(np.hypot(d[:, 0], d[:, 1]), characteristic_length * np.abs(d[:, 2]))
     pieces = np.maximum(np.ceil(seg / spacing - 1e-9).astype(np.int64), 1)
     # Point j of segment i sits at t = j / pieces_i; vertices are t = 0 and the final pose.
     seg_index = np.repeat(np.arange(len(seg)), pieces)
     t = (np.arange(pieces.sum()) - np.repeat(np.cumsum(pieces) - pieces, pieces)) / pieces[seg_index]
-    out = p[seg_index] + t[:, None] * (p[seg_index + 1] - p[seg_index])
+    out = p[seg_index] + t[:, None] * d[seg_index]
     return np.vstack([out, p[-1:]])
 
 

@@ -85,6 +85,37 @@ class FKSolution:
 
 
 @dataclass(frozen=True)
+class FKBatch:
+    """Result of :meth:`Robot.forward_kinematics_batch`.
+
+    Attributes
+    ----------
+    poses : ndarray, shape (N, 3)
+        (x [m], y [m], φ [rad]) per sample; the last Newton iterate where not converged.
+    converged : ndarray of bool, shape (N,)
+        The loop-closure residual fell below the tolerance.
+    residual : ndarray, shape (N,)
+        Largest |‖P_i - M_i‖² - l_i2²| per sample, m².
+    """
+
+    poses: np.ndarray
+    converged: np.ndarray
+    residual: np.ndarray
+
+
+@dataclass(frozen=True)
+class Linkage:
+    """Joint positions of the three chains for a batch of configurations, each (N, 3, 2), m.
+
+    ``base[n, i]`` is G_i (on its rail at λ_i), ``elbow[n, i]`` M_i and ``platform[n, i]`` P_i.
+    """
+
+    base: np.ndarray
+    elbow: np.ndarray
+    platform: np.ndarray
+
+
+@dataclass(frozen=True)
 class PlatformJoints:
     """Platform joints P_i and offsets R(φ) p_i of a batch of poses, chain first: each (3, N), m."""
 
@@ -379,6 +410,64 @@ class Robot:
             except np.linalg.LinAlgError:
                 break
         return FKSolution(x, False, it, residual)
+
+    def linkage(self, poses, lambdas, theta) -> Linkage:
+        """G_i, M_i and P_i for poses ``(N, 3)``, λ ``(N, 3)`` or ``(3,)`` and θ ``(N, 3)`` rad.
+
+        M_i comes from θ (the actuated angle), P_i from the pose: the two ends of link 2 agree
+        (‖P_i - M_i‖ = l_i2) exactly when θ is the IK (or FK) of the pose.
+        """
+        cfg = self.config
+        p = _as_batch("poses", poses, "(N, 3)").reshape(-1, 3)
+        lam = np.broadcast_to(np.asarray(lambdas, dtype=np.float64), p.shape)
+        th = np.broadcast_to(np.asarray(theta, dtype=np.float64), p.shape)
+        g = cfg.base_joints[None] + lam[..., None] * cfg.rail_directions[None]
+        m = g + cfg.link1[None, :, None] * np.stack([np.cos(th), np.sin(th)], axis=-1)
+        joints = self.platform_joints(p)
+        return Linkage(g, m, np.stack([joints.px.T, joints.py.T], axis=-1))
+
+    def forward_kinematics_batch(self, theta, lambdas, guess, *, tol: float = 1e-12,
+                                 max_iterations: int = 30) -> FKBatch:
+        """:meth:`forward_kinematics` for N configurations at once, each from its own initial pose.
+
+        Parameters
+        ----------
+        theta, lambdas : (N, 3) active angles [rad] and prismatic positions [m].
+        guess : (N, 3) initial poses; Newton converges to the assembly nearest each one, so a guess
+            on the intended branch (e.g. the neighbouring waypoint's pose) keeps the branch.
+        """
+        th = np.asarray(theta, dtype=np.float64).reshape(-1, 3)
+        lam = np.asarray(lambdas, dtype=np.float64).reshape(-1, 3)
+        x = np.array(guess, dtype=np.float64).reshape(-1, 3)
+        cfg = self.config
+        gx = cfg.base_joints[:, 0] + lam * cfg.rail_directions[:, 0]
+        gy = cfg.base_joints[:, 1] + lam * cfg.rail_directions[:, 1]
+        mx, my = gx + cfg.link1 * np.cos(th), gy + cfg.link1 * np.sin(th)
+        l2sq = cfg.link2 ** 2
+        active = np.arange(len(x))
+        residual = np.full(len(x), np.inf)
+        converged = np.zeros(len(x), dtype=bool)
+        for _ in range(max_iterations + 1):
+            pj = self.platform_joints(x[active])
+            ex, ey = pj.px.T - mx[active], pj.py.T - my[active]               # (n, 3)
+            res = ex * ex + ey * ey - l2sq
+            worst = np.abs(res).max(axis=1)
+            residual[active] = worst
+            done = worst < tol * (2.0 * cfg.link2.max())      # |d² - l²| ≈ 2 l |d - l|
+            converged[active[done]] = True
+            keep = ~done & np.isfinite(worst)
+            if not keep.any():
+                break
+            active, ex, ey, res = active[keep], ex[keep], ey[keep], res[keep]
+            jac = 2.0 * np.stack([ex, ey, pj.rpx.T[keep] * ey - pj.rpy.T[keep] * ex], axis=-1)
+            det = np.linalg.det(jac)
+            ok = np.abs(det) > 1e-300
+            step = np.zeros_like(res)
+            if ok.any():
+                step[ok] = np.linalg.solve(jac[ok], res[ok][..., None])[..., 0]
+            x[active] -= step
+            active = active[ok]
+        return FKBatch(x, converged, residual)
 
     # -- identity -----------------------------------------------------------------------------
     def geometry_hash(self) -> str:

@@ -197,6 +197,13 @@ def parse_robot_config(data) -> RobotConfig:
     )
 
 
+def yaml_problem(exc: yaml.YAMLError) -> str:
+    """A one-line description of a YAML error: what and where (line and column, 1-based)."""
+    mark = getattr(exc, "problem_mark", None)
+    what = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+    return f"{what} at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else what
+
+
 def load_robot_config(path) -> RobotConfig:
     """Read ``path`` with yaml.safe_load and validate it; errors name the file and the field."""
     path = Path(path)
@@ -208,7 +215,8 @@ def load_robot_config(path) -> RobotConfig:
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise ValueError(f"robot config {path}: not valid YAML ({exc})") from None
+        raise ValueError(f"robot config {path}: not valid YAML ({yaml_problem(exc)}); fix the file "
+                         "(config/robot.yaml shows the layout)") from None
     try:
         return parse_robot_config(data)
     except ValueError as exc:

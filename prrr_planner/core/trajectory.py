@@ -10,8 +10,10 @@ checked for reachability and minimum dexterity at every sample; three orders of 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
+from scipy.interpolate import CubicHermiteSpline, make_interp_spline
 
 from .robot import Robot
 
@@ -19,25 +21,82 @@ _MIN_SEGMENT_S = 0.1          # shortest reconfiguration, s
 
 
 @dataclass(frozen=True)
+class JointSample:
+    """Joint state of a trajectory at some times.
+
+    Attributes
+    ----------
+    positions, velocities : (n, 6) λ in m and m/s, θ in rad and rad/s.
+    segment : (n,) int, index i of the waypoints i, i + 1 being interpolated (clipped to the ends).
+    """
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    segment: np.ndarray
+
+
+@dataclass(frozen=True)
 class JointTrajectory:
-    """Waypoints of all six actuators.
+    """Waypoints of all six actuators and how they are interpolated in time.
 
     Attributes
     ----------
     times : (T,) time from start, s, strictly increasing, times[0] = 0.
     positions : (T, 6) λ_1..3 in m, θ_1..3 in rad (θ continuous, not wrapped).
-    velocities : (T, 6) m/s and rad/s; zero at both ends.
-    poses : (T, 3) platform pose at each waypoint (x, y, φ).
+    velocities : (T, 6) m/s and rad/s, or None: then the waypoints are joined by straight lines
+        (joint_trajectory_controller's rule for trajectories without velocities).
+    poses : (T, 3) platform pose at each waypoint (x, y, φ), or None where unknown (a received one).
     reconfiguration_points : number of leading waypoints that belong to the reconfiguration.
-    min_dexterity : lowest dexterity over all waypoints.
+    min_dexterity : lowest dexterity over all waypoints (NaN where unknown).
     """
 
     times: np.ndarray
     positions: np.ndarray
-    velocities: np.ndarray
-    poses: np.ndarray
-    reconfiguration_points: int
-    min_dexterity: float
+    velocities: np.ndarray | None
+    poses: np.ndarray | None = None
+    reconfiguration_points: int = 0
+    min_dexterity: float = float("nan")
+
+    @cached_property
+    def _spline(self):
+        if len(self.times) < 2:
+            return None
+        if self.velocities is None:
+            return make_interp_spline(self.times, self.positions, k=1, axis=0)
+        return CubicHermiteSpline(self.times, self.positions, self.velocities, axis=0)
+
+    @property
+    def duration(self) -> float:
+        """Time of the last waypoint, s."""
+        return float(self.times[-1])
+
+    def sample(self, t) -> JointSample:
+        """Positions and velocities at times ``t`` (scalar or (n,)), s from the start.
+
+        Cubic Hermite through positions and velocities (scipy's CubicHermiteSpline), or straight
+        lines without velocities. Before the start it holds the first waypoint, after the end the
+        last one, at rest.
+        """
+        t = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        segment = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, max(len(self.times) - 2, 0))
+        if self._spline is None:
+            n = len(t)
+            return JointSample(np.repeat(self.positions[:1], n, axis=0), np.zeros((n, 6)), segment)
+        tc = np.clip(t, self.times[0], self.times[-1])
+        pos = self._spline(tc)
+        vel = self._spline(tc, 1)
+        # A joint at rest at both ends of a segment stays exactly put (the spline would add rounding,
+        # e.g. a locked actuator at its stroke end would drift past it by 1e-17 m).
+        p0, p1 = self.positions[segment], self.positions[segment + 1]
+        still = p0 == p1
+        if self.velocities is not None:
+            still &= (self.velocities[segment] == 0) & (self.velocities[segment + 1] == 0)
+        pos = np.where(still, p0, pos)
+        vel = np.where(still, 0.0, vel)
+        outside = (t < self.times[0]) | (t >= self.times[-1])
+        pos[t >= self.times[-1]] = self.positions[-1]
+        vel[outside] = 0.0
+        return JointSample(pos, vel, segment)
 
 
 @dataclass(frozen=True)
@@ -70,6 +129,11 @@ def _timing(poses: np.ndarray, lambdas: np.ndarray, cartesian_speed: float, reco
 def _velocities(times: np.ndarray, positions: np.ndarray) -> np.ndarray:
     """Finite-difference velocities of one segment, at rest at both of its ends."""
     v = np.gradient(positions, times, axis=0) if len(times) > 2 else np.zeros_like(positions)
+    if len(times) > 2:
+        # A joint that does not move on either side of a waypoint has velocity exactly 0 there
+        # (the non-uniform gradient leaves rounding, which would drift a locked actuator).
+        still = np.diff(positions, axis=0) == 0
+        v[1:-1][still[:-1] & still[1:]] = 0.0
     if len(v):
         v[0] = v[-1] = 0.0
     return v
@@ -106,7 +170,7 @@ def reconfiguration(robot: Robot, start_pose, start_lambdas, goal_pose, goal_lam
 
 def build_trajectory(robot: Robot, path_poses: np.ndarray, lambdas: np.ndarray, *, start_pose, start_lambdas,
                      start_theta, cartesian_speed: float, reconfiguration_speed: float, min_dexterity: float,
-                     spacing: float = 0.005) -> TrajectoryResult:
+                     spacing: float = 0.005, start_velocities=None) -> TrajectoryResult:
     """Reconfiguration + path, all six joints, for the resampled path (M, 3) and the planned λ (3,).
 
     Parameters
@@ -117,6 +181,9 @@ def build_trajectory(robot: Robot, path_poses: np.ndarray, lambdas: np.ndarray, 
     reconfiguration_speed : largest actuator speed while reconfiguring, m/s.
     min_dexterity : lowest dexterity the reconfiguration may pass.
     spacing : largest step between reconfiguration samples, m.
+    start_velocities : (6,) joint velocities of the running motion at the start (a robot that moves),
+        m/s and rad/s; None or zeros for a robot at rest. The trajectory starts with them, so the
+        take-over is smooth; the interpolation is checked afterwards (see motion_check).
     """
     if not (cartesian_speed > 0 and reconfiguration_speed > 0):
         return TrajectoryResult(None, "speeds must be > 0 m/s")
@@ -145,6 +212,13 @@ def build_trajectory(robot: Robot, path_poses: np.ndarray, lambdas: np.ndarray, 
     keep = np.r_[True, np.diff(times) > 0]            # drop samples that do not move at all
     times, poses, lams, theta = times[keep], poses[keep], lams[keep], theta[keep]
     positions = np.hstack([lams, theta])
+    # The first waypoint is the robot's own state, exactly (the controller compares them).
+    start_joints = np.r_[np.asarray(start_lambdas, float), np.asarray(start_theta, float)]
+    off = np.abs(positions[0] - start_joints).max()
+    if off > 1e-6:
+        return TrajectoryResult(None, f"the start pose does not match the start joints (off by {off:.3g}); "
+                                      "the robot state is inconsistent")
+    positions[0] = start_joints
     lower, upper = robot.config.joint_limits()
     outside = (positions < lower) | (positions > upper)
     if outside.any():
@@ -154,6 +228,8 @@ def build_trajectory(robot: Robot, path_poses: np.ndarray, lambdas: np.ndarray, 
     n_reconf = int(keep[: k + 1].sum())
     velocities = np.vstack([_velocities(times[:n_reconf], positions[:n_reconf]),
                             _velocities(times[n_reconf - 1:], positions[n_reconf - 1:])[1:]])
+    if start_velocities is not None:
+        velocities[0] = np.asarray(start_velocities, dtype=np.float64)
     dex = robot.dexterity_from_state(state)[keep]
     # The actuators lock at q_r before the path starts: the robot is at rest at the junction.
     return TrajectoryResult(JointTrajectory(times, positions, velocities, poses, n_reconf, float(dex.min())),

@@ -21,17 +21,18 @@ from nav_msgs.msg import Path
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from prrr_planner.nodes.controller_node import STATUS_NAME as CONTROLLER_STATUS
+from prrr_planner.nodes.common import LATCHED
+from prrr_planner.nodes.controller_node import STATUS as CONTROLLER_STATUS
 from prrr_planner.nodes.conversions import poses_to_path
-from prrr_planner.nodes.planner_node import NODE_STATUS_NAME as NODE_STATUS
-from prrr_planner.nodes.planner_node import STATUS_NAME as PATH_STATUS
+from prrr_planner.nodes.planner_node import NODE_STATUS, PATH_STATUS
 
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Every outcome of a burst must reach the client: nothing dropped by a full reader history.
+EVERYTHING = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def ros_environment(domain_id: int | None = None) -> dict:
@@ -98,21 +99,26 @@ class PlannerClient:
     """A node in its own Context talking to ``prrr_planner`` and ``prrr_controller`` over topics."""
 
     def __init__(self, planner: str = "prrr_planner", controller: str = "prrr_controller",
-                 frame_id: str = "prrr_base", name: str = "prrr_client"):
+                 frame_id: str = "prrr_base", name: str = "prrr_client", namespace: str = ""):
         self.context = Context()
         rclpy.init(context=self.context)
         self.node = Node(name, context=self.context)
         self.frame_id = frame_id
+        ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
+        self.namespace = ns
         self.planner, self.controller = planner, controller
+        self.path_status, self.node_status = f"{ns}/{planner}: {PATH_STATUS}", f"{ns}/{planner}: {NODE_STATUS}"
+        self.controller_status_name = f"{ns}/{controller}: {CONTROLLER_STATUS}"
         self.inbox = defaultdict(Inbox)
         self.subscriptions = {}
-        self.path_pub = self.node.create_publisher(Path, f"/{planner}/path", RELIABLE)
-        self.trajectory_pub = self.node.create_publisher(JointTrajectory, f"/{controller}/joint_trajectory", RELIABLE)
-        self._sub(JointState, f"/{planner}/redundant_actuators", "actuators", LATCHED)
-        self._sub(JointTrajectory, f"/{controller}/joint_trajectory", "trajectory", RELIABLE)
-        self._sub(DiagnosticArray, "/diagnostics", "diagnostics", RELIABLE)
-        self._sub(PoseStamped, f"/{controller}/end_effector_pose", "pose", RELIABLE)
-        self._sub(JointState, "/joint_states", "joint_states", RELIABLE)
+        self.path_pub = self.node.create_publisher(Path, f"{ns}/{planner}/path", EVERYTHING)
+        self.trajectory_pub = self.node.create_publisher(JointTrajectory, f"{ns}/{controller}/joint_trajectory",
+                                                         RELIABLE)
+        self._sub(JointState, f"{ns}/{planner}/redundant_actuators", "actuators", LATCHED)
+        self._sub(JointTrajectory, f"{ns}/{controller}/joint_trajectory", "trajectory", RELIABLE)
+        self._sub(DiagnosticArray, "/diagnostics", "diagnostics", EVERYTHING)
+        self._sub(PoseStamped, f"{ns}/{controller}/end_effector_pose", "pose", RELIABLE)
+        self._sub(JointState, f"{ns}/joint_states", "joint_states", RELIABLE)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._spin = threading.Thread(target=self.executor.spin, daemon=True)
@@ -152,11 +158,11 @@ class PlannerClient:
             return False
         needs = []
         if planner:
-            needs.append((NODE_STATUS, {"path_publishers": 1, "joint_states_publishers": int(controller),
+            needs.append((self.node_status, {"path_publishers": 1, "joint_states_publishers": int(controller),
                                         "trajectory_subscribers": 1 + int(controller),
                                         "actuators_subscribers": 1, "diagnostics_subscribers": 1}))
         if controller:
-            needs.append((CONTROLLER_STATUS, {"trajectory_publishers": 1 + int(planner),
+            needs.append((self.controller_status_name, {"trajectory_publishers": 1 + int(planner),
                                               "joint_states_subscribers": 1 + int(planner),
                                               "pose_subscribers": 1 + int(planner)}))
         for name, least in needs:
@@ -193,7 +199,7 @@ class PlannerClient:
     def outcome(self, stamp: tuple[int, int], timeout: float = 10.0) -> dict | None:
         """The planner's diagnostics values for the path with ``stamp``, or None."""
         key = _stamp_key(stamp)
-        return self.status(PATH_STATUS, lambda v: v.get("path_stamp") == key, timeout, 0)
+        return self.status(self.path_status, lambda v: v.get("path_stamp") == key, timeout, 0)
 
     def outcomes(self, stamp: tuple[int, int]) -> list[dict]:
         key = _stamp_key(stamp)
@@ -208,7 +214,7 @@ class PlannerClient:
 
     def controller_status(self, predicate, timeout: float = 30.0, since: int = 0) -> dict | None:
         """The first controller status (from diagnostics index ``since``) whose values satisfy ``predicate``."""
-        return self.status(CONTROLLER_STATUS, predicate, timeout, since)
+        return self.status(self.controller_status_name, predicate, timeout, since)
 
     def close(self) -> None:
         self.executor.shutdown()

@@ -1,65 +1,96 @@
 """controller_node (node ``prrr_controller``): a simulated 3(P)RRR with the joint_trajectory_controller contract.
 
-Topics
+Topics (relative names resolve in the node's namespace)
 ------
-~/joint_trajectory (trajectory_msgs/JointTrajectory, in): all six joints, strictly increasing times.
-/joint_states (sensor_msgs/JointState, out): all six joints at ``rate_hz``.
+~/joint_trajectory (trajectory_msgs/JointTrajectory, in): all six joints, strictly increasing times; a
+    header stamp > 0 is the absolute time it takes over, 0 = now.
+joint_states (sensor_msgs/JointState, out): all six joints at ``rate_hz``, stamped with the time they hold at.
 ~/end_effector_pose (geometry_msgs/PoseStamped, out): the platform pose by forward kinematics.
-/diagnostics (diagnostic_msgs/DiagnosticArray, out): state, tracking error, lowest dexterity met; at 1 Hz also
-    the matched peers on every topic. The tracking error is the distance of the executed platform position
-    from the commanded path (the segment between the two waypoint poses being interpolated), so the
-    easing of the timing near rest points does not count as an error.
+~/robot_markers (visualization_msgs/MarkerArray, out, latched): the robot (rails, links, platform), ~20 Hz
+    while it moves.
+/diagnostics (diagnostic_msgs/DiagnosticArray, out): ``<node>: execution`` — one status per trajectory
+    (accepted or refused, with its stamp and reason), one when it is done, and 1 Hz with state, tracking
+    error, lowest dexterity met and the matched peers on every topic.
 
-Every trajectory is validated (names, sizes, finite values, times, strokes and joint limits, and that
-each waypoint can be assembled by the forward kinematics); a bad one is refused with its reason and
-the current motion goes on. A valid one preempts the running motion. Execution interpolates the
-waypoints in time (cubic Hermite where velocities are given, linear otherwise).
+Trajectories are validated off the executor thread, in arrival order, so ``joint_states`` never
+stalls: names, sizes, finite values, times, limits, then the continuous motion as it will be executed
+(every waypoint and the interpolation between them assemble, in the working mode, without crossing
+a singularity; see ``core/motion_check.py``). A valid one takes over at its stamp, as
+joint_trajectory_controller does: the motion running until then goes on. Its first point must be the
+state at that time (else its first point is reached from there). If execution ever fails the robot
+holds its last assembled state, and the next valid trajectory is accepted from there.
 """
 
 from __future__ import annotations
 
-import time
+import queue
+import threading
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from geometry_msgs.msg import Point, PoseStamped
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import Marker, MarkerArray
 
+from prrr_planner.core.motion_check import BRANCH_TOLERANCE, check_motion, pose_distance_to_segment
 from prrr_planner.core.robot import Robot
-from prrr_planner.nodes.conversions import MessageError, diagnostic_array, pose_msg, trajectory_arrays
+from prrr_planner.core.timeline import Timeline
+from prrr_planner.core.trajectory import JointTrajectory as CoreTrajectory
+from prrr_planner.nodes.common import COMMANDS, LATCHED, TRAJECTORIES, Diagnostics, Param, declare, help_text, robot_id
+from prrr_planner.nodes.conversions import MessageError, pose_msg, trajectory_arrays
 from prrr_planner.nodes.spin import run
 from prrr_planner.resources import default_robot_yaml
 
-COMMANDS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-STATUS_NAME = "prrr_controller: execution"
-START_TOLERANCE = 1e-3        # m / rad: a waypoint at t = 0 must be the current state
+STATUS = "execution"
+START_TOLERANCE = 1e-4        # m / rad: a trajectory's first point against the state where it takes over
+NOW_LEAD_NS = 50_000_000      # a stamp-0 trajectory for a moving robot takes over this far ahead
+
+PARAMETERS = {
+    "robot_config": Param("", "robot.yaml path; '' = the shipped one", read_only=True),
+    "rate_hz": Param(100.0, "execution and joint_states rate [Hz]", 1.0, 1000.0, read_only=True),
+    "frame_id": Param("prrr_base", "frame of the pose and marker outputs"),
+    "max_waypoints": Param(25_000, "longest accepted trajectory [points]; bounds the validation work", 2,
+                           10_000_000),
+    "robot_id": Param("", "this robot's name in diagnostics (hardware_id); '' = the namespace, or 'prrr'",
+                      read_only=True),
+}
+TOPICS = [("in", "~/joint_trajectory", "trajectory_msgs/JointTrajectory"),
+          ("out", "joint_states", "sensor_msgs/JointState"),
+          ("out", "~/end_effector_pose", "geometry_msgs/PoseStamped"),
+          ("out", "~/robot_markers", "visualization_msgs/MarkerArray"),
+          ("out", "/diagnostics", "diagnostic_msgs/DiagnosticArray")]
+CHAIN_COLOURS = ((0.85, 0.2, 0.2), (0.2, 0.7, 0.2), (0.2, 0.35, 0.9))
 
 
-def hermite(t: float, times: np.ndarray, pos: np.ndarray, vel: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
-    """Position and velocity at time t between waypoints (cubic Hermite; linear where velocities are NaN)."""
-    i = int(np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2))
-    h = times[i + 1] - times[i]
-    s = float(np.clip((t - times[i]) / h, 0.0, 1.0))
-    p0, p1 = pos[i], pos[i + 1]
-    if np.isnan(vel[i]).any() or np.isnan(vel[i + 1]).any():
-        return p0 + s * (p1 - p0), (p1 - p0) / h, i
-    v0, v1 = vel[i] * h, vel[i + 1] * h
-    h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
-    d00, d10, d01, d11 = 6 * s**2 - 6 * s, 3 * s**2 - 4 * s + 1, -6 * s**2 + 6 * s, 3 * s**2 - 2 * s
-    return h00 * p0 + h10 * v0 + h01 * p1 + h11 * v1, (d00 * p0 + d10 * v0 + d01 * p1 + d11 * v1) / h, i
+def robot_markers(robot: Robot, pose, joints, frame_id: str, stamp) -> MarkerArray:
+    """The robot as markers: per chain the rail, G-M-P (one colour per chain), and the platform triangle."""
+    cfg = robot.config
+    link = robot.linkage(np.asarray(pose)[None], joints[:3], joints[3:][None])
+    out = []
 
+    def marker(ns: str, mid: int, kind: int, colour, width: float, points) -> Marker:
+        m = Marker(ns=ns, id=mid, type=kind, action=Marker.ADD)
+        m.header.frame_id, m.header.stamp = frame_id, stamp
+        m.pose.orientation.w = 1.0
+        m.scale.x = m.scale.y = m.scale.z = width
+        m.color.r, m.color.g, m.color.b, m.color.a = (*colour, 1.0)
+        m.points = [Point(x=float(x), y=float(y), z=0.0) for x, y in points]
+        return m
 
-def segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-    """Distance of point p from the segment a-b (all (2,), m)."""
-    ab = b - a
-    length2 = float(ab @ ab)
-    s = 0.0 if length2 == 0.0 else min(max(float((p - a) @ ab) / length2, 0.0), 1.0)
-    return float(np.hypot(*(p - a - s * ab)))
+    for i, colour in enumerate(CHAIN_COLOURS):
+        g0 = cfg.base_joints[i]
+        rail = [g0 + cfg.stroke_min[i] * cfg.rail_directions[i], g0 + cfg.stroke_max[i] * cfg.rail_directions[i]]
+        out.append(marker("rails", i, Marker.LINE_LIST, (0.5, 0.5, 0.5), 0.004, rail))
+        out.append(marker("chains", i, Marker.LINE_STRIP, colour, 0.008,
+                          [link.base[0, i], link.elbow[0, i], link.platform[0, i]]))
+        out.append(marker("joints", i, Marker.SPHERE_LIST, colour, 0.02,
+                          [link.base[0, i], link.elbow[0, i], link.platform[0, i]]))
+    tri = link.platform[0]
+    out.append(marker("platform", 0, Marker.LINE_STRIP, (0.1, 0.1, 0.1), 0.008, [tri[0], tri[1], tri[2], tri[0]]))
+    return MarkerArray(markers=out)
 
 
 class ControllerNode(Node):
@@ -67,17 +98,8 @@ class ControllerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__("prrr_controller", **kwargs)
-        self.declare_parameter("robot_config", "", ParameterDescriptor(
-            description="robot.yaml path; '' = the shipped one", read_only=True))
-        self.declare_parameter("rate_hz", 100.0, ParameterDescriptor(
-            description="execution and joint_states rate [Hz]", read_only=True,
-            floating_point_range=[FloatingPointRange(from_value=1.0, to_value=1000.0, step=0.0)]))
-        self.declare_parameter("frame_id", "prrr_base", ParameterDescriptor(description="frame of the pose output"))
-        # Every waypoint is assembled by forward kinematics (~0.1 ms each) before execution starts.
-        self.declare_parameter("max_waypoints", 25_000, ParameterDescriptor(
-            description="longest accepted trajectory [points]; bounds the validation work per message",
-            integer_range=[IntegerRange(from_value=2, to_value=10_000_000, step=1)]))
-        self.robot = Robot.from_yaml(self.get_parameter("robot_config").value or str(default_robot_yaml()))
+        values = declare(self, PARAMETERS)
+        self.robot = Robot.from_yaml(values["robot_config"] or str(default_robot_yaml()))
         cfg = self.robot.config
         self.names = cfg.joint_names
         self.lower, self.upper = cfg.joint_limits()
@@ -85,124 +107,221 @@ class ControllerNode(Node):
         theta = self.robot.inverse_kinematics(self.pose[None], np.zeros(3)).theta[0]
         self.joints = np.r_[np.zeros(3), theta]
         self.velocity = np.zeros(6)
-        self.plan = None                  # (times, positions, velocities, poses) being executed
-        self.started = 0.0
+        self.timeline = Timeline(self.joints)
+        self._lock = threading.Lock()          # timeline and state: tick thread vs validation thread
+        self._running_segment = None           # the segment the last tick executed
         self.state, self.reason = "idle", ""
         self.max_tracking_error = 0.0
         self.min_dexterity = float(self.robot.dexterity(self.pose[None], np.zeros(3))[0])
-        self.executed = 0
+        self.executed = self.accepted = self.refused = 0
+        self._ticks = 0
 
-        self.pub_joints = self.create_publisher(JointState, "/joint_states", COMMANDS)
+        self.diagnostics = Diagnostics(self, robot_id(self, values["robot_id"]))
+        self.pub_joints = self.create_publisher(JointState, "joint_states", COMMANDS)
         self.pub_pose = self.create_publisher(PoseStamped, "~/end_effector_pose", COMMANDS)
-        self.pub_diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", COMMANDS)
+        self.pub_markers = self.create_publisher(MarkerArray, "~/robot_markers", LATCHED)
         self.sub_trajectory = self.create_subscription(JointTrajectory, "~/joint_trajectory", self._on_trajectory,
-                                                       COMMANDS)
-        self.create_timer(1.0 / self.get_parameter("rate_hz").value, self._tick)
+                                                       TRAJECTORIES)
+        self._inbox: queue.Queue = queue.Queue()
+        self._validator = threading.Thread(target=self._validate_loop, name="prrr_controller_validator", daemon=True)
+        self._validator.start()
+        self.rate_hz = values["rate_hz"]
+        self.create_timer(1.0 / self.rate_hz, self._tick)
         self.create_timer(1.0, self._diagnose)
         self.add_on_set_parameters_callback(self._on_parameters)
-        self.get_logger().info(f"ready: {len(self.names)} joints, home pose {self.pose.tolist()}")
+        self._publish_markers()
+        self.get_logger().info(f"ready: {len(self.names)} joints, home pose {self.pose.tolist()}; trajectories on "
+                               f"{self.sub_trajectory.topic_name}, joint states on {self.pub_joints.topic_name}")
 
     def _on_parameters(self, params) -> SetParametersResult:
         for p in params:
             if p.name == "frame_id" and (not isinstance(p.value, str) or not p.value):
                 reason = "frame_id must be a non-empty frame name"
                 self.get_logger().warning(f"parameter change refused: {reason}")
-                self._publish_status("warn", f"parameter change refused: {reason}", self._values())
+                self.diagnostics.report(STATUS, "warn", f"parameter change refused: {reason}", self._values())
                 return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
 
     # -- commands ---------------------------------------------------------------------------------
     def _on_trajectory(self, msg: JointTrajectory) -> None:
-        try:
-            times, pos, vel = trajectory_arrays(msg, self.names, self.lower, self.upper,
-                                                self.get_parameter("max_waypoints").value)
-            if times[0] == 0.0:
-                if np.abs(pos[0] - self.joints).max() > START_TOLERANCE:
-                    raise MessageError("the waypoint at time 0 is not the current joint state "
-                                       f"(off by {np.abs(pos[0] - self.joints).max():.4g}); start later or from here")
-            else:                          # move from where we are to the first waypoint
-                times, pos = np.r_[0.0, times], np.vstack([self.joints, pos])
-                vel = np.vstack([np.zeros(6), vel])
-            poses = self._assemble(pos)
-        except MessageError as exc:
-            self.get_logger().error(f"trajectory refused: {exc}")
-            self._publish_status("error", f"trajectory refused: {exc}", {"state": self.state, "refused": "true"})
-            return
-        self.plan = (times, pos, vel, poses)
-        self.started = time.monotonic()
-        self.state, self.reason = "executing", ""
-        self.max_tracking_error = 0.0
-        self.min_dexterity = float("inf")
-        self._publish_status("ok", f"executing {len(times)} waypoints over {times[-1]:.3f} s", self._values())
+        self._inbox.put(msg)                   # validated in arrival order, off the executor thread
 
-    def _assemble(self, positions: np.ndarray) -> np.ndarray:
-        """Platform pose of every waypoint by forward kinematics, continuing from the current pose."""
-        poses, guess = np.empty((len(positions), 3)), self.pose
-        for i, q in enumerate(positions):
-            sol = self.robot.forward_kinematics(q[3:], q[:3], guess)
-            if not sol.converged:
-                raise MessageError(f"waypoint {i} cannot be assembled (forward kinematics did not converge)")
-            poses[i] = guess = sol.pose
-        return poses
+    def _validate_loop(self) -> None:
+        while True:
+            msg = self._inbox.get()
+            if msg is None:
+                return
+            try:
+                self._accept(msg)
+            except MessageError as exc:
+                self._refuse(msg, str(exc))
+            except Exception as exc:            # never let one message take the controller down
+                self._refuse(msg, f"internal error {type(exc).__name__}: {exc}")
+
+    def _refuse(self, msg, reason: str) -> None:
+        self.refused += 1
+        self.get_logger().error(f"trajectory refused: {reason}")
+        self.diagnostics.report(STATUS, "error", f"trajectory refused: {reason}",
+                                {**self._values(), "refused": "true", "trajectory_stamp": _stamp(msg)})
+
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def _accept(self, msg) -> None:
+        cmd = trajectory_arrays(msg, self.names, self.lower, self.upper, self.get_parameter("max_waypoints").value)
+        given = ~np.isnan(cmd.velocities).all(axis=1)
+        if given.any() and not given.all():
+            raise MessageError("give velocities for every point or for none")
+        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        with self._lock:
+            now = self._now_ns()
+            resting = self.timeline.at_rest_after(now)
+            if stamp_ns == 0:                  # start now: for a moving robot, a little ahead of now
+                start = now if resting else now + NOW_LEAD_NS
+            elif stamp_ns < now:
+                if not resting:
+                    raise MessageError(f"its start time passed {(now - stamp_ns) / 1e6:.1f} ms before it "
+                                       "arrived while the robot moves; stamp it later")
+                start = now                    # at rest nothing has happened since: start now
+            else:
+                start = stamp_ns
+            ref = self.timeline.sample(start)
+            ref_pose = self._pose_at(ref) if ref.segment is not None else self.pose.copy()
+        times, pos = cmd.times, cmd.positions
+        vel = cmd.velocities if given.all() else None
+        if times[0] == 0.0:
+            off = np.abs(pos[0] - ref.positions).max()
+            if off > START_TOLERANCE:
+                raise MessageError(f"its first point (time 0) is not the joint state where it takes over (off by "
+                                   f"{off:.4g}); start it later or from there")
+            pos = pos.copy()
+            pos[0] = ref.positions             # exactly, so the motion is continuous
+        else:                                  # reach the first point from the state at the take-over
+            times, pos = np.r_[0.0, times], np.vstack([ref.positions, pos])
+            if vel is not None:
+                vel = np.vstack([ref.velocities, vel])
+        trajectory = CoreTrajectory(times, pos, vel)
+        check = check_motion(self.robot, trajectory, start_pose=ref_pose, min_dexterity=0.0)
+        if not check.ok:
+            raise MessageError(check.reason)
+        trajectory = CoreTrajectory(times, pos, vel, check.poses, 0, check.min_dexterity)
+        with self._lock:
+            now = self._now_ns()
+            if start < now and not self.timeline.at_rest_after(now):
+                raise MessageError(f"validation ended {(now - start) / 1e6:.1f} ms after its start time while the "
+                                   "robot moves; stamp it later")
+            self.timeline.switch(max(start, now), trajectory)
+            self.accepted += 1
+        self.diagnostics.report(STATUS, "ok", f"accepted {len(times)} waypoints over {times[-1]:.3f} s",
+                                {**self._values(), "accepted": "true", "trajectory_stamp": _stamp(msg),
+                                 "starts_in_s": f"{(start - now) * 1e-9:.4f}"})
+
+    def _pose_at(self, sample) -> np.ndarray:
+        """Platform pose of a timeline sample, by FK from its segment's waypoint poses."""
+        traj = sample.segment.trajectory
+        i = sample.waypoint
+        if sample.finished:
+            return traj.poses[-1].copy()
+        h = traj.times[i + 1] - traj.times[i]
+        s = min(max((sample.t - traj.times[i]) / h, 0.0), 1.0)
+        guess = traj.poses[i] + s * (traj.poses[i + 1] - traj.poses[i])
+        fk = self.robot.forward_kinematics(sample.positions[3:], sample.positions[:3], guess)
+        return fk.pose if fk.converged else guess
 
     # -- execution --------------------------------------------------------------------------------
     def _tick(self) -> None:
-        commanded = None
-        if self.plan is not None:
-            times, pos, vel, poses = self.plan
-            t = time.monotonic() - self.started
-            if t >= times[-1]:
-                self.joints, self.velocity = pos[-1].copy(), np.zeros(6)
-                commanded, done = poses[-1:], True
-            else:
-                self.joints, self.velocity, i = hermite(t, times, pos, vel)
-                commanded, done = poses[i:i + 2], False
-            sol = self.robot.forward_kinematics(self.joints[3:], self.joints[:3], self.pose)
-            if sol.converged:
-                self.pose = sol.pose
-            else:
-                self.get_logger().error("forward kinematics failed during execution; stopping",
-                                        throttle_duration_sec=1.0)
-                self.plan, self.state, self.reason = None, "error", "forward kinematics failed during execution"
-                self._publish_status("error", self.reason, self._values())
-            if commanded is not None and self.plan is not None:
-                error = segment_distance(self.pose[:2], commanded[0, :2], commanded[-1, :2])
-                self.max_tracking_error = max(self.max_tracking_error, error)
-                f = float(self.robot.dexterity(self.pose[None], self.joints[:3])[0])
-                self.min_dexterity = min(self.min_dexterity, f)
-                if done:
-                    self.plan, self.state = None, "done"
-                    self.executed += 1
-                    self._publish_status("ok", "trajectory done", self._values())
-        stamp = self.get_clock().now().to_msg()
-        js = JointState(name=list(self.names), position=[float(v) for v in self.joints],
-                        velocity=[float(v) for v in self.velocity])
+        now = self._now_ns()
+        with self._lock:
+            sample = self.timeline.sample(now)
+            self.timeline.prune(now)
+            segment = sample.segment
+            if segment is not None:
+                self._advance(sample)
+            joints, velocity, pose = self.joints.copy(), self.velocity.copy(), self.pose.copy()
+        stamp = _time_msg(now)
+        js = JointState(name=list(self.names), position=joints.tolist(), velocity=velocity.tolist())
         js.header.stamp = stamp
         self.pub_joints.publish(js)
-        ps = PoseStamped(pose=pose_msg(self.pose))
+        ps = PoseStamped(pose=pose_msg(pose))
         ps.header.stamp, ps.header.frame_id = stamp, self.get_parameter("frame_id").value
         self.pub_pose.publish(ps)
+        self._ticks += 1
+        if self.state == "executing" and self._ticks % max(int(round(self.rate_hz / 20.0)), 1) == 0:
+            self._publish_markers()
+
+    def _advance(self, sample) -> None:
+        """Move to ``sample`` (tick thread, under the lock): FK from the last pose, tracking error, done."""
+        segment = sample.segment
+        if segment is not self._running_segment:
+            self._running_segment = segment
+            self.state, self.reason = "executing", ""
+            self.max_tracking_error, self.min_dexterity = 0.0, float("inf")
+        if self.state != "executing":
+            return
+        target = sample.positions
+        fk = self.robot.forward_kinematics(target[3:], target[:3], self.pose)
+        L = self.robot.config.characteristic_length
+        if not fk.converged or np.linalg.norm((fk.pose - self.pose) * [1, 1, L]) > BRANCH_TOLERANCE:
+            # Hold the last assembled state: the next valid trajectory starts from it.
+            self.timeline.hold(self.joints)
+            self._running_segment = None
+            self.velocity = np.zeros(6)
+            self.state, self.reason = "error", "forward kinematics failed during execution; holding the last pose"
+            self.get_logger().error(self.reason)
+            self.diagnostics.report(STATUS, "error", self.reason, self._values())
+            return
+        self.joints, self.velocity, self.pose = target.copy(), sample.velocities.copy(), fk.pose
+        poses = segment.trajectory.poses
+        i = sample.waypoint
+        error = pose_distance_to_segment(self.pose, poses[i], poses[min(i + 1, len(poses) - 1)], L)
+        self.max_tracking_error = max(self.max_tracking_error, error)
+        self.min_dexterity = min(self.min_dexterity, float(self.robot.dexterity(self.pose[None], self.joints[:3])[0]))
+        if sample.finished:
+            self.state = "done"
+            self.executed += 1
+            self.diagnostics.report(STATUS, "ok", "trajectory done", self._values())
+            self._publish_markers()
+
+    def _publish_markers(self) -> None:
+        self.pub_markers.publish(robot_markers(self.robot, self.pose, self.joints, self.get_parameter("frame_id").value,
+                                               self.get_clock().now().to_msg()))
 
     def _values(self) -> dict:
         return {"state": self.state, "reason": self.reason, "pose": " ".join(f"{v:.9f}" for v in self.pose),
                 "max_tracking_error_m": f"{self.max_tracking_error:.3e}",
-                "min_dexterity": f"{self.min_dexterity:.4f}", "trajectories_executed": self.executed}
+                "min_dexterity": f"{self.min_dexterity:.4f}", "trajectories_executed": self.executed,
+                "trajectories_accepted": self.accepted, "trajectories_refused": self.refused}
 
     def _diagnose(self) -> None:
-        """Publish the 1 Hz status, with each endpoint's own count of matched peers (see planner_node)."""
+        """The 1 Hz status, with each endpoint's own count of matched peers (see planner_node)."""
         level = "error" if self.state == "error" else "ok"
-        self._publish_status(level, self.state, {**self._values(),
-                                                 "trajectory_publishers": self.sub_trajectory.get_publisher_count(),
-                                                 "joint_states_subscribers": self.pub_joints.get_subscription_count(),
-                                                 "pose_subscribers": self.pub_pose.get_subscription_count()})
+        self.diagnostics.report(STATUS, level, self.state, {
+            **self._values(), "trajectory_publishers": self.sub_trajectory.get_publisher_count(),
+            "joint_states_subscribers": self.pub_joints.get_subscription_count(),
+            "pose_subscribers": self.pub_pose.get_subscription_count()})
 
-    def _publish_status(self, level: str, message: str, values: dict) -> None:
-        self.pub_diagnostics.publish(diagnostic_array(self.get_clock().now().to_msg(), STATUS_NAME, level,
-                                                      message, values))
+    def destroy_node(self):
+        self._inbox.put(None)
+        self._validator.join(timeout=2.0)
+        return super().destroy_node()
+
+
+def _time_msg(ns: int):
+    from builtin_interfaces.msg import Time
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def _stamp(msg) -> str:
+    return f"{msg.header.stamp.sec}.{msg.header.stamp.nanosec:09d}"
+
+
+HELP = help_text("controller_node", "A simulated 3(P)RRR that executes joint trajectories like a "
+                 "joint_trajectory_controller (validated, stamped take-over).", PARAMETERS, TOPICS)
 
 
 def main(args=None) -> int:
-    return run(ControllerNode, "prrr_controller", (ValueError, ParameterException, InvalidParameterTypeException), args)
+    return run(ControllerNode, "prrr_controller", (ValueError, ParameterException, InvalidParameterTypeException),
+               args, HELP)
 
 
 if __name__ == "__main__":

@@ -1,17 +1,23 @@
 """planner_node (node ``prrr_planner``): nav_msgs/Path in, redundant actuator setting and trajectory out.
 
-Topics
+Topics (relative names resolve in the node's namespace)
 ------
 ~/path (nav_msgs/Path, in): x, y and yaw of each pose; z, roll and pitch must be ~0.
 ~/redundant_actuators (sensor_msgs/JointState, out, transient local): the free prismatic joints at q_r.
-/<controller_name>/joint_trajectory (trajectory_msgs/JointTrajectory, out): reconfiguration, then the path.
-/diagnostics (diagnostic_msgs/DiagnosticArray, out): one status per received path, parameter refusals, and a
-    1 Hz node status (idle/planning, paths received and answered, matched peers on every topic).
+<controller_name>/joint_trajectory (trajectory_msgs/JointTrajectory, out): reconfiguration, then the path,
+    stamped with the absolute time it takes over from the running motion.
+/diagnostics (diagnostic_msgs/DiagnosticArray, out): ``<node>: path`` — exactly one status per received path
+    (ok, error or superseded, with its reason); ``<node>: node`` at 1 Hz (idle/planning, paths received and
+    answered, matched peers on every topic).
 ~/markers (visualization_msgs/MarkerArray, out): path, optimization points with discs, robot at the first pose.
-/joint_states and /<controller_name>/end_effector_pose (in): where the robot is, for the reconfiguration.
+joint_states and <controller_name>/end_effector_pose (in): where the robot is.
 
-Paths are planned on a worker thread; a path that arrives while another waits is superseded (the
-newest wins and the older one is reported as superseded), so every path ends in exactly one outcome.
+The subscription callback only enqueues (every path DDS delivers is kept: KEEP_ALL); a worker thread
+plans the newest path and reports the others as superseded. A motion is published only if the core's
+invariant holds (``RedundancyPlanner.plan_motion``: safe along the whole continuous motion, ending at
+the path's last pose). It begins from the state the robot will have when it takes over: the planner
+keeps the timeline of the trajectories it sent and checks it against the controller's joint states;
+state older than ``max_state_age_s`` is never used.
 """
 
 from __future__ import annotations
@@ -20,73 +26,101 @@ import threading
 import time
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import Path
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from prrr_planner.core.map_file import load_map
+from prrr_planner.core.motion import MotionSettings, RobotState, motion_for_plan
 from prrr_planner.core.planner import Plan, PlannerSettings, RedundancyPlanner
 from prrr_planner.core.robot import Robot
-from prrr_planner.core.trajectory import build_trajectory
-from prrr_planner.nodes.conversions import (
-    MessageError,
-    diagnostic_array,
-    path_to_poses,
-    trajectory_msg,
-    yaw_from_quaternion,
+from prrr_planner.core.timeline import Timeline
+from prrr_planner.nodes.cdr import decode_path
+from prrr_planner.nodes.common import (
+    COMMANDS,
+    LATCHED,
+    PATHS,
+    TRAJECTORIES,
+    Diagnostics,
+    Param,
+    declare,
+    help_text,
+    robot_id,
 )
+from prrr_planner.nodes.conversions import MessageError, poses_from_path_arrays, trajectory_msg, yaw_from_quaternion
 from prrr_planner.nodes.spin import run
 from prrr_planner.resources import default_map, default_robot_yaml
 
-COMMANDS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-STATUS_NAME = "prrr_planner: path"
-NODE_STATUS_NAME = "prrr_planner: node"
+PATH_STATUS, NODE_STATUS = "path", "node"
+MATCH_TOLERANCE = 1e-6       # m / rad: joint states against the timeline of the trajectories sent
+REST_SPEED = 1e-9            # m/s / rad/s: a robot slower than this is at rest
+
+PARAMETERS = {
+    "robot_config": Param("", "robot.yaml path; '' = the shipped one", read_only=True),
+    "map_file": Param("", "radius map .npz; '' = shipped map for the config's r", read_only=True),
+    "variant": Param("c/m", "u/s, c/s, u/m or c/m (unchanged/early-terminating fitness over all/optimization "
+                            "points)"),
+    "swarm_size": Param(40, "SPSO particles", 2, 1000),
+    "max_evaluations": Param(50_000, "criterion evaluations (FEs) per plan", 1, 100_000_000),
+    "time_budget_ms": Param(50.0, "optimizer wall-clock budget per plan [ms]", 1.0, 60_000.0),
+    "stagnation": Param(8, "stop after this many iterations without improvement; 0 = off", 0, 100_000),
+    "stagnation_tolerance": Param(1e-2, "smallest improvement of F that counts for 'stagnation'", 0.0, 1.0),
+    "seed": Param(0, "seed of the optimizer's random generator (same seed, same plan)", 0, 2**31 - 1),
+    "cartesian_speed_mps": Param(0.1, "platform speed along the path [m/s]", 1e-3, 5.0),
+    "reconfiguration_speed_mps": Param(0.05, "largest prismatic speed while reconfiguring [m/s]", 1e-3, 2.0),
+    "min_dexterity": Param(0.05, "motions below this dexterity anywhere are refused [0..1]", 0.0, 1.0),
+    "motion_substeps": Param(4, "samples of the continuous motion checked between waypoints", 1, 100),
+    "takeover_lead_ms": Param(100.0, "a new trajectory takes over this long after it is planned [ms]", 1.0,
+                              10_000.0),
+    "max_state_age_s": Param(0.5, "joint states older than this are never used [s]", 0.01, 60.0),
+    "controller_name": Param("prrr_controller", "controller node name; trajectories go to "
+                                                "<name>/joint_trajectory (relative)", read_only=True),
+    "frame_id": Param("prrr_base", "frame id paths must be given in"),
+    "max_poses": Param(10_000, "longest accepted path [poses]", 2, 1_000_000),
+    "max_path_length_m": Param(100.0, "longest accepted path [m]; bounds the planning work", 0.01, 1_000.0),
+    "robot_id": Param("", "this robot's name in diagnostics (hardware_id); '' = the namespace, or 'prrr'",
+                      read_only=True),
+}
+TOPICS = [("in", "~/path", "nav_msgs/Path"), ("out", "~/redundant_actuators", "sensor_msgs/JointState"),
+          ("out", "<controller_name>/joint_trajectory", "trajectory_msgs/JointTrajectory"),
+          ("out", "~/markers", "visualization_msgs/MarkerArray"),
+          ("out", "/diagnostics", "diagnostic_msgs/DiagnosticArray"),
+          ("in", "joint_states", "sensor_msgs/JointState"),
+          ("in", "<controller_name>/end_effector_pose", "geometry_msgs/PoseStamped")]
 
 
 class StartupError(RuntimeError):
     """The node cannot serve with this configuration (bad robot config or map)."""
 
 
-def _float(description, lo, hi, read_only=False) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description, read_only=read_only,
-                               floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi, step=0.0)])
+def planner_settings(v: dict) -> PlannerSettings:
+    """PlannerSettings from parameter values (raises ValueError when they are invalid)."""
+    return PlannerSettings(variant=v["variant"], swarm_size=v["swarm_size"], max_evaluations=v["max_evaluations"],
+                           time_budget=v["time_budget_ms"] / 1e3, stagnation=v["stagnation"] or None,
+                           stagnation_tol=v["stagnation_tolerance"], seed=v["seed"], min_dexterity=v["min_dexterity"],
+                           max_poses=v["max_poses"], max_path_length=v["max_path_length_m"])
 
 
-def _int(description, lo, hi) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description, integer_range=[IntegerRange(from_value=lo, to_value=hi,
-                                                                                       step=1)])
+def motion_settings(v: dict) -> MotionSettings:
+    return MotionSettings(cartesian_speed=v["cartesian_speed_mps"],
+                          reconfiguration_speed=v["reconfiguration_speed_mps"], substeps=v["motion_substeps"])
 
 
-PARAMETERS = {
-    "robot_config": ("", ParameterDescriptor(description="robot.yaml path; '' = the shipped one", read_only=True)),
-    "map_file": ("", ParameterDescriptor(description="radius map .npz; '' = shipped map for the config's r",
-                                         read_only=True)),
-    "variant": ("c/m", ParameterDescriptor(description="u/s, c/s, u/m or c/m (unchanged/early-terminating "
-                                                       "fitness over all/optimization points)")),
-    "swarm_size": (40, _int("SPSO particles", 2, 1000)),
-    "max_evaluations": (50_000, _int("criterion evaluations (FEs) per plan", 1, 100_000_000)),
-    "time_budget_ms": (50.0, _float("optimizer wall-clock budget per plan [ms]", 1.0, 60_000.0)),
-    "stagnation": (8, _int("stop after this many iterations without improvement; 0 = off", 0, 100_000)),
-    "stagnation_tolerance": (1e-2, _float("smallest improvement of F that counts for 'stagnation'", 0.0, 1.0)),
-    "seed": (0, _int("seed of the optimizer's random generator (same seed, same plan)", 0, 2**31 - 1)),
-    "cartesian_speed_mps": (0.1, _float("platform speed along the path [m/s]", 1e-3, 5.0)),
-    "reconfiguration_speed_mps": (0.05, _float("largest prismatic speed while reconfiguring [m/s]", 1e-3, 2.0)),
-    "min_dexterity": (0.05, _float("plans and reconfigurations below this dexterity are refused [0..1]", 0.0, 1.0)),
-    "controller_name": ("prrr_controller", ParameterDescriptor(description="controller node name; trajectories "
-                                                                           "go to /<name>/joint_trajectory",
-                                                               read_only=True)),
-    "frame_id": ("prrr_base", ParameterDescriptor(description="frame id paths must be given in")),
-    "max_poses": (10_000, _int("longest accepted path [poses]", 2, 1_000_000)),
-    "max_path_length_m": (100.0, _float("longest accepted path [m]; bounds the planning work", 0.01, 1_000.0)),
-}
+def check_values(v: dict) -> str:
+    """'' if the parameter values make a valid planner, else the reason."""
+    if not isinstance(v["frame_id"], str) or not v["frame_id"]:
+        return "frame_id must be a non-empty frame name"
+    try:
+        planner_settings(v)
+        motion_settings(v)
+    except (ValueError, TypeError) as exc:
+        return str(exc)
+    return ""
 
 
 class PlannerNode(Node):
@@ -94,197 +128,237 @@ class PlannerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__("prrr_planner", **kwargs)
-        for name, (default, descriptor) in PARAMETERS.items():
-            try:
-                self.declare_parameter(name, default, descriptor)
-            except (ParameterException, InvalidParameterTypeException) as exc:   # e.g. out of range
-                raise StartupError(f"parameter {name}: {exc}") from None
-        settings, reason = self._check(self._values())
-        if settings is None:
+        try:
+            values = declare(self, PARAMETERS)
+        except (ParameterException, InvalidParameterTypeException) as exc:   # e.g. out of range
+            raise StartupError(f"parameter: {exc}") from None
+        reason = check_values(values)
+        if reason:
             raise StartupError(f"bad parameters: {reason}")
-        self.robot, self.map = self._load()
-        self.planner = RedundancyPlanner(self.robot, self.map, settings)
-        self._motion = self._values()
+        self.robot, self.map, self._map_path = self._load(values)
+        self.planner = RedundancyPlanner(self.robot, self.map, planner_settings(values))
+        self._values = values
 
-        controller = self.get_parameter("controller_name").value
+        controller = values["controller_name"]
+        self.diagnostics = Diagnostics(self, robot_id(self, values["robot_id"]))
         self.pub_actuators = self.create_publisher(JointState, "~/redundant_actuators", LATCHED)
-        self.pub_trajectory = self.create_publisher(JointTrajectory, f"/{controller}/joint_trajectory", COMMANDS)
-        self.pub_diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", COMMANDS)
+        self.pub_trajectory = self.create_publisher(JointTrajectory, f"{controller}/joint_trajectory", TRAJECTORIES)
         self.pub_markers = self.create_publisher(MarkerArray, "~/markers", LATCHED)
-        self.sub_path = self.create_subscription(Path, "~/path", self._on_path, COMMANDS)
-        self.sub_joints = self.create_subscription(JointState, "/joint_states", self._on_joint_states, COMMANDS)
-        self.create_subscription(PoseStamped, f"/{controller}/end_effector_pose", self._on_pose, COMMANDS)
+        self.sub_path = self.create_subscription(Path, "~/path", self._on_path, PATHS, raw=True)
+        self.sub_joints = self.create_subscription(JointState, "joint_states", self._on_joint_states, COMMANDS)
+        self.sub_pose = self.create_subscription(PoseStamped, f"{controller}/end_effector_pose", self._on_pose,
+                                                 COMMANDS)
 
-        cfg = self.robot.config
-        self._state_lock = threading.Lock()
-        self._joints = None                       # (6,) last reported, joint_names order
-        self._pose = None                         # (3,) last reported platform pose
-        self._home = np.r_[np.zeros(3), self.robot.inverse_kinematics(cfg.home_pose[None], np.zeros(3)).theta[0]]
+        self._state = threading.Condition()      # the robot's last reported state
+        self._joints = None                      # (stamp_ns, positions (6,), velocities (6,), received monotonic)
+        self._pose = None                        # (3,) last reported platform pose
+        self._sent = None                        # Timeline of the trajectories this planner sent
+        self._last_pose = self.robot.config.home_pose.copy()
         self._cond = threading.Condition()
-        self._pending = None                      # (sequence, msg): the newest path not yet planned
+        self._pending = []                       # (sequence, raw bytes) not yet planned, oldest first
         self._sequence = 0
         self._answered = 0
         self._busy = False
         self._running = True
         self._worker = threading.Thread(target=self._work, name="prrr_planner_worker", daemon=True)
         self._worker.start()
-        self.add_on_set_parameters_callback(self._on_parameters)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
         self.create_timer(1.0, self._diagnose)
         self.get_logger().info(f"ready: r = {self.robot.redundancy}, map {self._map_path}, variant "
-                               f"{self.planner.settings.variant}, trajectories to /{controller}/joint_trajectory")
+                               f"{self.planner.settings.variant}; paths on {self.sub_path.topic_name}, trajectories "
+                               f"to {self.pub_trajectory.topic_name}, robot state from {self.sub_joints.topic_name}")
 
     # -- configuration ----------------------------------------------------------------------------
-    def _load(self) -> tuple[Robot, object]:
-        robot_yaml = self.get_parameter("robot_config").value or str(default_robot_yaml())
+    @staticmethod
+    def _load(values: dict) -> tuple[Robot, object, str]:
+        robot_yaml = values["robot_config"] or str(default_robot_yaml())
         try:
             robot = Robot.from_yaml(robot_yaml)
+            map_file = values["map_file"] or str(default_map(robot.redundancy))
+            return robot, load_map(map_file, robot, robot_yaml=robot_yaml), map_file
         except ValueError as exc:
             raise StartupError(str(exc)) from None
-        map_file = self.get_parameter("map_file").value or str(default_map(robot.redundancy))
-        self._map_path = map_file
-        try:
-            radius_map = load_map(map_file, robot, robot_yaml=robot_yaml)
-        except ValueError as exc:
-            raise StartupError(str(exc)) from None
-        return robot, radius_map
 
-    def _values(self) -> dict:
-        return {name: self.get_parameter(name).value for name in PARAMETERS}
-
-    @staticmethod
-    def _settings(v: dict) -> PlannerSettings:
-        return PlannerSettings(variant=v["variant"], swarm_size=v["swarm_size"], max_evaluations=v["max_evaluations"],
-                               time_budget=v["time_budget_ms"] / 1e3, stagnation=v["stagnation"] or None,
-                               stagnation_tol=v["stagnation_tolerance"],
-                               seed=v["seed"], min_dexterity=v["min_dexterity"], max_poses=v["max_poses"],
-                               max_path_length=v["max_path_length_m"])
-
-    def _check(self, values: dict) -> tuple[PlannerSettings | None, str]:
-        """Planner settings from parameter values, or (None, the reason they are invalid)."""
-        if not isinstance(values["frame_id"], str) or not values["frame_id"]:
-            return None, "frame_id must be a non-empty frame name"
-        try:
-            return self._settings(values), ""
-        except (ValueError, TypeError) as exc:
-            return None, str(exc)
-
-    def _on_parameters(self, params) -> SetParametersResult:
-        values = self._values()
-        values.update({p.name: p.value for p in params})
-        settings, reason = self._check(values)
+    def _validate_parameters(self, params) -> SetParametersResult:
+        """Refuse a change that would make an invalid planner (no side effects here)."""
+        reason = check_values({**self._values, **{p.name: p.value for p in params}})
         if reason:
             self.get_logger().warning(f"parameter change refused: {reason}")
-            self._publish_status("warn", f"parameter change refused: {reason}", {"status": "refused"})
-            return SetParametersResult(successful=False, reason=reason)
+            self.diagnostics.report(PATH_STATUS, "warn", f"parameter change refused: {reason}", {"status": "refused"})
+        return SetParametersResult(successful=not reason, reason=reason)
+
+    def _apply_parameters(self, params) -> None:
         with self._cond:                          # swap between plans, never during one
+            self._values = {**self._values, **{p.name: p.value for p in params}}
+            settings = planner_settings(self._values)
             if settings != self.planner.settings:
                 self.planner = RedundancyPlanner(self.robot, self.map, settings, coverer=self.planner.coverer)
-            self._motion = values
-        return SetParametersResult(successful=True)
 
     # -- inputs -----------------------------------------------------------------------------------
     def _on_joint_states(self, msg: JointState) -> None:
-        names = self.robot.config.joint_names
-        if len(msg.position) != len(msg.name) or not set(names) <= set(msg.name):
+        names = list(msg.name)
+        wanted = self.robot.config.joint_names
+        if len(msg.position) != len(names) or not set(wanted) <= set(names):
             return                                # someone else's joints
-        pos = np.array([msg.position[list(msg.name).index(n)] for n in names])
-        if np.all(np.isfinite(pos)):
-            with self._state_lock:
-                self._joints = pos
+        order = [names.index(n) for n in wanted]
+        pos = np.asarray(msg.position, dtype=np.float64)[order]
+        vel = (np.asarray(msg.velocity, dtype=np.float64)[order] if len(msg.velocity) == len(names)
+               else np.zeros(6))
+        if np.all(np.isfinite(pos)) and np.all(np.isfinite(vel)):
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            with self._state:
+                self._joints = (stamp, pos, vel, time.monotonic())
+                self._state.notify_all()
 
     def _on_pose(self, msg: PoseStamped) -> None:
         pose = np.array([msg.pose.position.x, msg.pose.position.y, yaw_from_quaternion(msg.pose.orientation)])
         if np.all(np.isfinite(pose)):
-            with self._state_lock:
+            with self._state:
                 self._pose = pose
 
-    def _on_path(self, msg: Path) -> None:
-        with self._cond:
+    def _on_path(self, data: bytes) -> None:
+        with self._cond:                          # only enqueue: the worker decodes and plans
             self._sequence += 1
-            superseded, self._pending = self._pending, (self._sequence, msg)
+            self._pending.append((self._sequence, data))
             self._cond.notify()
-        if superseded is not None:
-            seq, old = superseded
-            self._report(seq, old, "error", f"superseded by path {self._sequence} before it was planned", None)
 
     # -- planning ---------------------------------------------------------------------------------
     def _work(self) -> None:
         while True:
             with self._cond:
-                while self._pending is None and self._running:
+                while not self._pending and self._running:
                     self._cond.wait()
                 if not self._running:
                     return
-                (seq, msg), self._pending = self._pending, None
-                planner, motion = self.planner, self._motion
+                batch, self._pending = self._pending, []
+                planner, values = self.planner, self._values
                 self._busy = True
             try:
-                self._handle(seq, msg, planner, motion)
+                if len(batch) > 1:
+                    self._supersede(batch[:-1], batch[-1][0])
+                self._handle(*batch[-1], planner, values)
             except Exception as exc:             # never let one path take the node down
-                self.get_logger().error(f"path {seq}: internal error {type(exc).__name__}: {exc}")
-                self._report(seq, msg, "error", f"internal error {type(exc).__name__}: {exc}", None)
+                self.get_logger().error(f"path {batch[-1][0]}: internal error {type(exc).__name__}: {exc}")
+                self._report(batch[-1][0], _stamp_of(batch[-1][1]), "error", f"internal error {type(exc).__name__}: "
+                             f"{exc}", None)
             finally:
                 with self._cond:
                     self._busy = False
 
-    def _current_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """(pose (3,), joints (6,)) as last reported by the controller, else the home position.
+    def _supersede(self, older: list, newest: int) -> None:
+        """One outcome for each path replaced by a newer one before it was planned (one message)."""
+        message = f"superseded by path {newest} before it was planned"
+        statuses = [self.diagnostics.status(PATH_STATUS, "warn", message, self._outcome(seq, _stamp_of(data),
+                                                                                         "superseded", message))
+                    for seq, data in older]
+        with self._cond:
+            self._answered += len(older)
+        self.diagnostics.publish(statuses)
+        self.get_logger().info(f"paths {older[0][0]}..{older[-1][0]} ({len(older)}) superseded by path {newest}")
 
-        The pose comes from the controller's end-effector topic, or else by forward kinematics of the
-        reported joints (Newton from the home pose).
+    def _robot_state(self, at_ns: int, values: dict) -> tuple[RobotState | None, str]:
+        """The robot's state at ``at_ns``, or (None, why it is not known).
+
+        From the timeline of the trajectories this planner sent, if the controller's latest joint
+        state agrees with it; else from the joint state itself if the robot is at rest there.
         """
-        with self._state_lock:
-            joints, pose = self._joints, self._pose
-        if joints is None:
-            return self.robot.config.home_pose.copy(), self._home.copy()
-        if pose is None:
-            fk = self.robot.forward_kinematics(joints[3:], joints[:3], self.robot.config.home_pose)
-            if not fk.converged:
-                return self.robot.config.home_pose.copy(), self._home.copy()
-            pose = fk.pose
-        return pose, joints
+        max_age = values["max_state_age_s"]
+        with self._state:
+            fresh = self._state.wait_for(lambda: self._joints is not None
+                                         and time.monotonic() - self._joints[3] <= max_age, timeout=max_age)
+            if not fresh:
+                return None, (f"no joint states on {self.sub_joints.topic_name} in the last {max_age:g} s "
+                              "(max_state_age_s); is the controller running?")
+            stamp, pos, vel, _ = self._joints
+            reported_pose = self._pose
+        sent = self._sent
+        if sent is not None and np.abs(sent.sample(stamp).positions - pos).max() <= MATCH_TOLERANCE:
+            state = sent.sample(at_ns)
+            return RobotState(self._pose_of(state.positions, self._guess(state)), state.positions,
+                              state.velocities), ""
+        if np.abs(vel).max() > REST_SPEED:
+            return None, ("the robot is moving on a motion this planner did not send (its joint states differ "
+                          "from the trajectories sent); send the path again once it is at rest")
+        self._sent = Timeline(pos)                # at rest: it stays where it is until commanded
+        guess = reported_pose if reported_pose is not None else self._last_pose
+        return RobotState(self._pose_of(pos, guess), pos), ""
 
-    def _handle(self, seq: int, msg: Path, planner: RedundancyPlanner, motion: dict) -> None:
+    def _guess(self, sample) -> np.ndarray:
+        """A pose near the one of a timeline sample: between its waypoint poses."""
+        if sample.segment is None or sample.segment.trajectory.poses is None:
+            return self._last_pose
+        traj, i = sample.segment.trajectory, sample.waypoint
+        if sample.finished:
+            return traj.poses[-1]
+        s = min(max((sample.t - traj.times[i]) / (traj.times[i + 1] - traj.times[i]), 0.0), 1.0)
+        return traj.poses[i] + s * (traj.poses[i + 1] - traj.poses[i])
+
+    def _pose_of(self, joints: np.ndarray, guess) -> np.ndarray:
+        fk = self.robot.forward_kinematics(joints[3:], joints[:3], guess)
+        if not fk.converged:
+            raise MessageError("the robot's joint state cannot be assembled by forward kinematics")
+        return fk.pose
+
+    def _handle(self, seq: int, data: bytes, planner: RedundancyPlanner, values: dict) -> None:
         t0 = time.perf_counter()
         try:
-            poses = path_to_poses(msg, motion["frame_id"], motion["max_poses"])
+            arrays = decode_path(data)
         except MessageError as exc:
-            self._report(seq, msg, "error", str(exc), None)
+            self._report(seq, "", "error", str(exc), None)
+            return
+        stamp = _ns_key(arrays.stamp[0] * 1_000_000_000 + arrays.stamp[1])
+        try:
+            poses = poses_from_path_arrays(arrays, values["frame_id"])
+        except MessageError as exc:
+            self._report(seq, stamp, "error", str(exc), None)
             return
         plan = planner.plan(poses)
         if not plan.success:
-            self._report(seq, msg, "error", plan.message, plan)
+            self._report(seq, stamp, "error", plan.message, plan)
             return
-        pose, joints = self._current_state()
-        result = build_trajectory(self.robot, plan.trajectory_points, plan.lambdas, start_pose=pose,
-                                  start_lambdas=joints[:3], start_theta=joints[3:],
-                                  cartesian_speed=motion["cartesian_speed_mps"],
-                                  reconfiguration_speed=motion["reconfiguration_speed_mps"],
-                                  min_dexterity=planner.settings.min_dexterity, spacing=self.map.delta)
-        if not result.success:
-            self._report(seq, msg, "error", result.message, plan)
+        # The take-over time comes after the plan, so only building and checking the trajectory, its
+        # delivery and the controller's validation have to fit into the lead.
+        start_ns = self.get_clock().now().nanoseconds + int(values["takeover_lead_ms"] * 1e6)
+        try:
+            start, reason = self._robot_state(start_ns, values)
+        except MessageError as exc:
+            start, reason = None, str(exc)
+        if start is None:
+            self._report(seq, stamp, "error", reason, plan)
             return
-        traj = result.trajectory
+        motion = motion_for_plan(planner, plan, start, motion_settings(values))
+        if not motion.success:
+            self._report(seq, stamp, "error", motion.message, plan)
+            return
+        left_ms = (start_ns - self.get_clock().now().nanoseconds) / 1e6
+        if left_ms < 0.2 * values["takeover_lead_ms"]:
+            self._report(seq, stamp, "error", f"the motion was ready only {left_ms:.1f} ms before its take-over "
+                         "time; raise takeover_lead_ms", plan)
+            return
+        traj = motion.trajectory
+        self._publish(plan, traj, start_ns, values)
+        self._sent.switch(start_ns, traj)
+        self._last_pose = plan.trajectory_points[-1]
+        total_ms = (time.perf_counter() - t0) * 1e3
+        self._report(seq, stamp, "ok", motion.message, plan, extra={
+            "handling_time_ms": f"{total_ms:.3f}", "trajectory_points_sent": len(traj.times),
+            "trajectory_duration_s": f"{traj.duration:.3f}", "trajectory_stamp": _ns_key(start_ns),
+            "motion_min_dexterity": f"{motion.check.min_dexterity:.4f}"})
+        self.pub_markers.publish(self._markers(plan, values["frame_id"]))
+
+    def _publish(self, plan: Plan, traj, start_ns: int, values: dict) -> None:
         cfg = self.robot.config
         free = [cfg.prismatic_joints[i] for i in self.robot.free_actuators]
         js = JointState(name=free, position=[float(v) for v in plan.q_r])
         js.header.stamp = self.get_clock().now().to_msg()
-        js.header.frame_id = motion["frame_id"]
+        js.header.frame_id = values["frame_id"]
         self.pub_actuators.publish(js)
         self.pub_trajectory.publish(trajectory_msg(cfg.joint_names, traj.times, traj.positions, traj.velocities,
-                                                   motion["frame_id"]))
-        total_ms = (time.perf_counter() - t0) * 1e3
-        self._report(seq, msg, "ok", f"trajectory of {len(traj.times)} points, {traj.times[-1]:.2f} s "
-                     f"({result.message})", plan, extra={"handling_time_ms": f"{total_ms:.3f}",
-                                                          "trajectory_points_sent": len(traj.times),
-                                                          "trajectory_duration_s": f"{traj.times[-1]:.3f}",
-                                                          "reconfiguration_min_dexterity": f"{traj.min_dexterity:.4f}"})
-        self.pub_markers.publish(self._markers(plan, motion["frame_id"]))
+                                                   values["frame_id"], stamp=(start_ns // 1_000_000_000,
+                                                                              start_ns % 1_000_000_000)))
 
     # -- outputs ----------------------------------------------------------------------------------
-    def _publish_status(self, level: str, message: str, values: dict, name: str = STATUS_NAME) -> None:
-        self.pub_diagnostics.publish(diagnostic_array(self.get_clock().now().to_msg(), name, level, message, values))
-
     def _diagnose(self) -> None:
         """Publish the 1 Hz node status, with each of the node's endpoints' own count of matched peers.
 
@@ -292,20 +366,23 @@ class PlannerNode(Node):
         the planner's subscription does not prove (DDS discovery is not symmetric in time).
         """
         with self._cond:
-            state = "planning" if self._busy or self._pending is not None else "idle"
+            state = "planning" if self._busy or self._pending else "idle"
             values = {"state": state, "paths_received": self._sequence, "paths_answered": self._answered,
                       "variant": self.planner.settings.variant}
         values.update({"path_publishers": self.sub_path.get_publisher_count(),
                        "joint_states_publishers": self.sub_joints.get_publisher_count(),
                        "trajectory_subscribers": self.pub_trajectory.get_subscription_count(),
                        "actuators_subscribers": self.pub_actuators.get_subscription_count(),
-                       "diagnostics_subscribers": self.pub_diagnostics.get_subscription_count()})
-        self._publish_status("ok", state, values, NODE_STATUS_NAME)
+                       "diagnostics_subscribers": self.diagnostics.publisher.get_subscription_count()})
+        self.diagnostics.report(NODE_STATUS, "ok", state, values)
 
-    def _report(self, seq: int, msg: Path, level: str, message: str, plan: Plan | None, extra=None) -> None:
-        """The one outcome of path ``seq``: diagnostics, plus one log line for errors."""
-        values = {"path_seq": seq, "path_stamp": f"{msg.header.stamp.sec}.{msg.header.stamp.nanosec:09d}",
-                  "status": "ok" if level == "ok" else "error", "reason": "" if level == "ok" else message}
+    @staticmethod
+    def _outcome(seq: int, stamp: str, status: str, reason: str) -> dict:
+        return {"path_seq": seq, "path_stamp": stamp, "status": status, "reason": reason}
+
+    def _report(self, seq: int, stamp: str, level: str, message: str, plan: Plan | None, extra=None) -> None:
+        """The one outcome of path ``seq``: diagnostics and one log line."""
+        values = self._outcome(seq, stamp, level, "" if level == "ok" else message)
         if plan is not None:
             values.update({"planning_time_ms": f"{plan.elapsed_s * 1e3:.3f}", "evaluations": plan.evaluations,
                            "iterations": plan.iterations, "optimization_points": len(plan.optimization_points),
@@ -313,11 +390,15 @@ class PlannerNode(Node):
                            "reduced_objective": f"{plan.reduced_objective:.6f}", "objective": f"{plan.objective:.6f}",
                            "q_r": " ".join(f"{v:.6f}" for v in plan.q_r), "variant": plan.variant})
         values.update(extra or {})
-        if level != "ok":
+        if level == "ok":
+            self.get_logger().info(f"path {seq} ok: q_r = [{values['q_r']}] m, planning "
+                                   f"{values['planning_time_ms']} ms, {plan.evaluations} FEs, "
+                                   f"F = {plan.objective:.4f}; {message}")
+        else:
             self.get_logger().error(f"path {seq} refused: {message}")
         with self._cond:
             self._answered += 1
-        self._publish_status(level, message, values)
+        self.diagnostics.report(PATH_STATUS, level, message, values)
 
     def _markers(self, plan: Plan, frame: str) -> MarkerArray:
         stamp = self.get_clock().now().to_msg()
@@ -344,23 +425,15 @@ class PlannerNode(Node):
             disc.scale.x = disc.scale.y = float(max(2 * rho, self.map.delta))
             disc.scale.z, disc.color.b, disc.color.a = 0.001, 1.0, 0.25
             out.markers.append(disc)
-        robot = marker("robot", Marker.LINE_LIST, points=pts(self._robot_lines(plan)))
+        link = self.robot.linkage(plan.trajectory_points[:1], plan.lambdas, plan.theta[:1])
+        lines = []
+        for i in range(3):
+            lines += [link.base[0, i], link.elbow[0, i], link.elbow[0, i], link.platform[0, i],
+                      link.platform[0, i], link.platform[0, (i + 1) % 3]]
+        robot = marker("robot", Marker.LINE_LIST, points=pts(lines))
         robot.scale.x, robot.color.r, robot.color.g, robot.color.b, robot.color.a = 0.006, 0.3, 0.3, 0.3, 1.0
         out.markers.append(robot)
         return out
-
-    def _robot_lines(self, plan: Plan) -> np.ndarray:
-        """Segment end points G-M, M-P of each chain and the platform triangle at the first pose."""
-        cfg = self.robot.config
-        pose, lam, theta = plan.trajectory_points[0], plan.lambdas, plan.theta[0]
-        g = cfg.base_joints + lam[:, None] * cfg.rail_directions
-        m = g + cfg.link1[:, None] * np.column_stack([np.cos(theta), np.sin(theta)])
-        c, s = np.cos(pose[2]), np.sin(pose[2])
-        p = pose[:2] + cfg.platform_joints @ np.array([[c, s], [-s, c]])
-        lines = []
-        for i in range(3):
-            lines += [g[i], m[i], m[i], p[i], p[i], p[(i + 1) % 3]]
-        return np.array(lines)
 
     def destroy_node(self):
         with self._cond:
@@ -370,8 +443,25 @@ class PlannerNode(Node):
         return super().destroy_node()
 
 
+def _stamp_of(data: bytes) -> str:
+    """The header stamp of a serialized path as 'sec.nanosec', which its outcome names; '' if garbled."""
+    try:
+        sec, nanosec = decode_path(data).stamp
+    except MessageError:
+        return ""
+    return f"{sec}.{nanosec:09d}"
+
+
+def _ns_key(ns: int) -> str:
+    return f"{ns // 1_000_000_000}.{ns % 1_000_000_000:09d}"
+
+
+HELP = help_text("planner_node", "Plans the redundant actuators q_r of the 3(P)RRR for each path (Niemann et al., "
+                 "AIM 2013) and sends the joint trajectory to the controller.", PARAMETERS, TOPICS)
+
+
 def main(args=None) -> int:
-    return run(PlannerNode, "prrr_planner", (StartupError,), args)
+    return run(PlannerNode, "prrr_planner", (StartupError,), args, HELP)
 
 
 if __name__ == "__main__":

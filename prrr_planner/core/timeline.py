@@ -1,0 +1,103 @@
+"""What a joint_trajectory_controller executes over time: trajectories that take over at absolute times.
+
+A trajectory stamped with a start time replaces, from that time on, whatever was running or
+scheduled (joint_trajectory_controller's rule); before it, the earlier motion goes on; after a
+trajectory's last waypoint the robot holds it. The controller executes a :class:`Timeline`; the
+planner keeps a copy of the same timeline (the trajectories it sent) to know the state the robot will
+have when its next trajectory takes over. Both sample it with the same code, so they agree exactly.
+Times are integer nanoseconds (ROS time), so that differences of absolute times lose no precision.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .trajectory import JointTrajectory
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One trajectory of a timeline: it runs from ``start_ns`` until the next segment starts."""
+
+    start_ns: int
+    trajectory: JointTrajectory
+
+
+@dataclass(frozen=True)
+class TimelineSample:
+    """State of a timeline at one time.
+
+    Attributes
+    ----------
+    positions, velocities : (6,) joint positions and velocities (m, rad; m/s, rad/s).
+    segment : the segment running at that time, or None while holding the initial state.
+    waypoint : index i of the waypoints i, i + 1 of ``segment`` being interpolated (0 if none).
+    t : time since the segment's start, s (0 if none).
+    """
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    segment: Segment | None
+    waypoint: int
+    t: float
+
+    @property
+    def finished(self) -> bool:
+        """Whether the running segment has reached its last waypoint (or there is none)."""
+        return self.segment is None or self.t >= self.segment.trajectory.duration
+
+
+class Timeline:
+    """Trajectories with absolute start times, after an initial state held at rest.
+
+    Parameters
+    ----------
+    positions : (6,) the joint state held before the first trajectory.
+    """
+
+    def __init__(self, positions):
+        self._hold = np.array(positions, dtype=np.float64).reshape(6)
+        self._segments: list[Segment] = []
+
+    @property
+    def segments(self) -> tuple[Segment, ...]:
+        return tuple(self._segments)
+
+    def hold(self, positions) -> None:
+        """Forget every trajectory and hold ``positions`` (6,) at rest from now on."""
+        self._hold = np.array(positions, dtype=np.float64).reshape(6)
+        self._segments.clear()
+
+    def switch(self, start_ns: int, trajectory: JointTrajectory) -> None:
+        """From ``start_ns`` on, execute ``trajectory`` (drops everything scheduled at or after it)."""
+        self._segments = [s for s in self._segments if s.start_ns < start_ns]
+        self._segments.append(Segment(int(start_ns), trajectory))
+
+    def prune(self, now_ns: int) -> None:
+        """Drop segments that ended being relevant before ``now_ns`` (keeps the running one)."""
+        running = [i for i, s in enumerate(self._segments) if s.start_ns <= now_ns]
+        if len(running) > 1:
+            last = running[-1]
+            self._segments = self._segments[last:]
+
+    def sample(self, t_ns: int) -> TimelineSample:
+        """The joint state at absolute time ``t_ns``."""
+        current = None
+        for s in self._segments:
+            if s.start_ns <= t_ns:
+                current = s
+            else:
+                break
+        if current is None:
+            return TimelineSample(self._hold.copy(), np.zeros(6), None, 0, 0.0)
+        t = (int(t_ns) - current.start_ns) * 1e-9
+        js = current.trajectory.sample(t)
+        return TimelineSample(js.positions[0], js.velocities[0], current, int(js.segment[0]), t)
+
+    def at_rest_after(self, t_ns: int) -> bool:
+        """Whether nothing is scheduled after ``t_ns`` and the motion running then has finished."""
+        if any(s.start_ns > t_ns for s in self._segments):
+            return False
+        return self.sample(t_ns).finished

@@ -1,0 +1,98 @@
+"""What both nodes share: QoS profiles, declarative parameter tables, per-instance diagnostics, --help.
+
+Topic names follow the ROS driver convention: everything that belongs to one robot is relative
+(``joint_states``, ``<controller>/joint_trajectory``, ``~/...``), so ``-r __ns:=/robot2`` or a launch
+file's namespace keeps robots apart; only ``/diagnostics`` is absolute. Status names carry the node's
+fully qualified name and ``hardware_id`` the robot, so ``diagnostic_aggregator`` and
+``rqt_robot_monitor`` tell instances apart.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from prrr_planner.nodes.conversions import status
+
+# Commands and states: reliable, the last few.
+COMMANDS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+# Paths: every path DDS delivers must get an outcome, so none may be dropped by a full history; the
+# callback only enqueues, so the history drains as fast as it fills.
+PATHS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+# Trajectories take over at their stamps in order, so the controller takes each one (a short burst).
+TRAJECTORIES = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+# Outcomes come in bursts (one per path); a deep history keeps a burst from overwriting itself.
+DIAGNOSTICS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+# Latched results: a late subscriber still gets the last one.
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+@dataclass(frozen=True)
+class Param:
+    """One declared parameter: default, description (with units), and range or read-only."""
+
+    default: object
+    description: str
+    low: float | None = None
+    high: float | None = None
+    read_only: bool = False
+
+    def descriptor(self) -> ParameterDescriptor:
+        d = ParameterDescriptor(description=self.description, read_only=self.read_only)
+        if self.low is not None and isinstance(self.default, float):
+            d.floating_point_range = [FloatingPointRange(from_value=float(self.low), to_value=float(self.high),
+                                                         step=0.0)]
+        elif self.low is not None and isinstance(self.default, int):
+            d.integer_range = [IntegerRange(from_value=int(self.low), to_value=int(self.high), step=1)]
+        return d
+
+
+def declare(node, table: dict[str, Param]) -> dict:
+    """Declare every parameter of ``table`` on ``node``; returns their values by name."""
+    return {name: node.declare_parameter(name, p.default, p.descriptor()).value for name, p in table.items()}
+
+
+def robot_id(node, value: str) -> str:
+    """The robot's name in diagnostics: the parameter, else the namespace, else 'prrr'."""
+    return value or node.get_namespace().strip("/") or "prrr"
+
+
+class Diagnostics:
+    """Publishes this node's statuses on /diagnostics, named ``<fully qualified name>: <what>``."""
+
+    def __init__(self, node, hardware_id: str):
+        self.node = node
+        self.hardware_id = hardware_id
+        self.prefix = node.get_fully_qualified_name()
+        self.publisher = node.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS)
+
+    def name(self, what: str) -> str:
+        return f"{self.prefix}: {what}"
+
+    def status(self, what: str, level: str, message: str, values: dict):
+        return status(self.name(what), level, message, values, self.hardware_id)
+
+    def publish(self, statuses) -> None:
+        """Publish one DiagnosticArray holding ``statuses`` (from :meth:`status`)."""
+        arr = DiagnosticArray(status=list(statuses))
+        arr.header.stamp = self.node.get_clock().now().to_msg()
+        self.publisher.publish(arr)
+
+    def report(self, what: str, level: str, message: str, values: dict) -> None:
+        self.publish([self.status(what, level, message, values)])
+
+
+def help_text(executable: str, summary: str, table: dict[str, Param], topics: list[tuple[str, str, str]]) -> str:
+    """Usage of a node executable: how to start it, its parameters and its topics."""
+    lines = [f"usage: ros2 run prrr_planner {executable} [--ros-args -r __ns:=/<robot> "
+             "--params-file <share>/prrr_planner/config/planner.yaml -p name:=value ...]", "", summary, "",
+             "parameters (defaults; config/planner.yaml in the package lists them all):"]
+    for name, p in table.items():
+        rng = f" [{p.low:g} .. {p.high:g}]" if p.low is not None else ""
+        lines.append(f"  {name} = {p.default!r}{rng}{' (read-only)' if p.read_only else ''}: {p.description}")
+    lines += ["", "topics (relative names resolve in the node's namespace):"]
+    lines += [f"  {direction:4} {name}  [{kind}]" for direction, name, kind in topics]
+    return "\n".join(lines)
