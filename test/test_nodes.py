@@ -1,8 +1,14 @@
-"""The planner and controller nodes as real processes over real DDS (loopback, own domain id)."""
+"""The planner and controller nodes as real processes over real DDS (loopback, own domain id).
+
+What is checked is what the robot does: the trajectories on the wire, the controller's own answers,
+its joint states (stamped with the time they hold at) and the platform pose by kinematics written in
+the tests (test/independent.py).
+"""
 
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -16,17 +22,23 @@ pytestmark = pytest.mark.ros
 rclpy = pytest.importorskip("rclpy", reason="ROS 2 Jazzy (rclpy) is not installed")
 
 from builtin_interfaces.msg import Duration  # noqa: E402
-from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
-from rcl_interfaces.srv import SetParameters  # noqa: E402
+from independent import independent_fk  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
 from prrr_planner.core.paths import circle  # noqa: E402
 from prrr_planner.core.planner import RedundancyPlanner  # noqa: E402
-from prrr_planner.nodes.client import NODE_STATUS, PlannerClient, ros_environment, start_node, stop  # noqa: E402
+from prrr_planner.core.robot import Robot  # noqa: E402
+from prrr_planner.core.timeline import Timeline  # noqa: E402
+from prrr_planner.core.trajectory import JointTrajectory as CoreTrajectory  # noqa: E402
+from prrr_planner.nodes.client import ros_environment, running_nodes, start_node  # noqa: E402
 
 FAST = ["-p", "time_budget_ms:=20000.0", "-p", "stagnation:=25", "-p", "seed:=4", "-p", "max_poses:=500",
         "-p", "cartesian_speed_mps:=1.0", "-p", "reconfiguration_speed_mps:=0.5"]
 JOINTS = ["prismatic_1", "prismatic_2", "prismatic_3", "revolute_1", "revolute_2", "revolute_3"]
+ROBOT = Robot.from_yaml(ROBOT_YAML)
+NS = 1_000_000_000
 
 
 @pytest.fixture(scope="module")
@@ -39,31 +51,27 @@ def domain_id():
 
 
 @pytest.fixture(scope="module")
-def system(domain_id, tmp_path_factory, request):
-    logs = tmp_path_factory.mktemp("logs")
+def running(domain_id, tmp_path_factory, request):
     failed_before = request.session.testsfailed
-    with open(logs / "planner.log", "w") as pl, open(logs / "controller.log", "w") as cl:
-        procs = [start_node("planner_node", *FAST, domain_id=domain_id, log=pl),
-                 start_node("controller_node", domain_id=domain_id, log=cl)]
-        client = PlannerClient()
-        try:
-            assert client.wait_for_nodes(timeout=30.0), "nodes did not come up: " + (logs / "planner.log").read_text()
-            yield client
-        finally:
-            client.close()
-            codes = [stop(p) for p in procs]
+    nodes = {"planner": ("planner_node", FAST), "controller": ("controller_node", [])}
+    with running_nodes(nodes, domain_id=domain_id, log_dir=tmp_path_factory.mktemp("logs")) as run:
+        yield run
     if request.session.testsfailed > failed_before:   # a failure here is only diagnosable with the nodes' side
         report = request.config.pluginmanager.getplugin("terminalreporter")
-        for name in ("planner.log", "controller.log"):
-            report.write_line(f"----- {name} -----\n{(logs / name).read_text()}")
-    # Both nodes survived every bad input and shut down cleanly on SIGTERM.
-    assert all(c in (0, -15) for c in codes), (codes, (logs / "planner.log").read_text(),
-                                               (logs / "controller.log").read_text())
+        for name in nodes:
+            report.write_line(f"----- {name} -----\n{run.log(name)}")
+    # Both nodes survived every bad input and stopped cleanly on SIGTERM.
+    assert run.codes == {"planner": 0, "controller": 0}, (run.codes, run.log("planner"), run.log("controller"))
+
+
+@pytest.fixture(scope="module")
+def system(running):
+    return running.client
 
 
 def core_planner():
     return RedundancyPlanner.from_files(ROBOT_YAML, ROOT / "config" / "maps" / "radius_map_r3.npz",
-                                        time_budget=20.0, stagnation=25, seed=4, max_poses=500)
+                                        time_budget=20.0, stagnation=25, seed=4, max_poses=500, min_dexterity=0.05)
 
 
 def wait_idle(client, timeout=30.0):
@@ -71,11 +79,42 @@ def wait_idle(client, timeout=30.0):
     return client.controller_status(lambda v: v["state"] in ("idle", "done"), timeout, since=client.mark())
 
 
+def joints_now(client) -> np.ndarray:
+    msg = client.inbox["joint_states"].wait_for(lambda m: True, 5.0, since=len(client.inbox["joint_states"].messages))
+    return np.array(msg.position)
+
+
+def stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * NS + msg.header.stamp.nanosec
+
+
+def trajectory_for(client, out, since: int):
+    """The trajectory the planner published for outcome ``out`` (matched by its take-over stamp)."""
+    key = out["trajectory_stamp"]
+    return client.inbox["trajectory"].wait_for(
+        lambda m: f"{m.header.stamp.sec}.{m.header.stamp.nanosec:09d}" == key, 10.0, since=since)
+
+
+def run_path(client, path, timeout=60.0):
+    """Send a path from rest; return (outcome, the controller's 'done' status, final joint state)."""
+    assert wait_idle(client) is not None
+    mark = client.mark()
+    out = client.outcome(client.publish_path(path), timeout=30.0)
+    assert out is not None and out["status"] == "ok", out
+    accepted = client.controller_status(lambda v: v.get("trajectory_stamp") == out["trajectory_stamp"], 10.0, mark)
+    assert accepted is not None and accepted.get("accepted") == "true", accepted
+    done = client.controller_status(lambda v: v["message"] == "trajectory done", timeout, since=mark)
+    assert done is not None
+    return out, done, joints_now(client)
+
+
 def test_path_gives_actuators_and_trajectory_that_agree_with_the_core(system):
     path = circle((0.55, 0.45), 0.08, 60)
+    assert wait_idle(system) is not None
+    here = joints_now(system)
     n_traj = len(system.inbox["trajectory"].messages)
-    stamp = system.publish_path(path)
-    out = system.outcome(stamp, timeout=15.0)
+    before = time.time_ns()
+    out = system.outcome(system.publish_path(path), timeout=30.0)
     assert out is not None and out["status"] == "ok", out
     expected = core_planner().plan(path)
     assert expected.success
@@ -86,39 +125,60 @@ def test_path_gives_actuators_and_trajectory_that_agree_with_the_core(system):
     assert int(out["evaluations"]) == expected.evaluations
     assert float(out["objective"]) == pytest.approx(expected.objective, abs=1e-6)
     assert int(out["optimization_points"]) == len(expected.optimization_points)
-    traj = system.inbox["trajectory"].wait_for(lambda m: True, 5.0, since=n_traj)
-    assert traj is not None
-    assert list(traj.joint_names) == JOINTS
+    traj = trajectory_for(system, out, n_traj)
+    assert traj is not None and list(traj.joint_names) == JOINTS
+    assert stamp_ns(traj) > before                   # an absolute take-over time, after the path was sent
     t = np.array([p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in traj.points])
-    assert np.all(np.diff(t) > 0)
+    assert t[0] == 0 and np.all(np.diff(t) > 0)
+    np.testing.assert_array_equal(traj.points[0].positions, here)      # begins where the robot is
     last = np.array(traj.points[-1].positions)
     np.testing.assert_allclose(last[:3], expected.lambdas, atol=1e-12)
     np.testing.assert_allclose(np.angle(np.exp(1j * (last[3:] - expected.theta[-1]))), 0, atol=1e-9)
     assert all(len(p.velocities) == 6 for p in traj.points)
 
 
+def assert_ends_at(client, path, joints):
+    """The final joint state puts the platform at the path's last pose (independent FK), within 1e-6."""
+    end = independent_fk(ROBOT.config, joints[None], path[-1])[0]
+    assert np.hypot(*(end[:2] - path[-1, :2])) < 1e-6, end
+    assert abs(np.angle(np.exp(1j * (end[2] - path[-1, 2])))) < 1e-6, end
+
+
 def test_controller_ends_at_the_last_path_pose(system):
-    assert wait_idle(system) is not None
     path = circle((0.62, 0.5), 0.06, 40, closed=False)
-    mark = system.mark()
-    stamp = system.publish_path(path)
-    out = system.outcome(stamp, timeout=15.0)
-    assert out["status"] == "ok", out
-    started = system.controller_status(lambda v: v["state"] == "executing", 10.0, since=mark)
-    assert started is not None
-    done = system.controller_status(lambda v: v["message"] == "trajectory done", 60.0, since=mark)
-    assert done is not None
+    out, done, joints = run_path(system, path)
     end = np.array(done["pose"].split(), dtype=float)
-    assert np.hypot(*(end[:2] - path[-1, :2])) < 1e-6
-    assert abs(end[2] - path[-1, 2]) < 1e-6
+    assert np.hypot(*(end[:2] - path[-1, :2])) < 1e-6 and abs(end[2] - path[-1, 2]) < 1e-6
+    assert_ends_at(system, path, joints)
     pose = system.inbox["pose"].wait_for(
         lambda m: np.hypot(m.pose.position.x - path[-1, 0], m.pose.position.y - path[-1, 1]) < 1e-6, 5.0)
     assert pose is not None and pose.header.frame_id == "prrr_base"
     assert float(done["min_dexterity"]) >= 0.05
-    # Off the commanded polyline by at most about the sagitta of a 5 mm chord (2e-5 m at R = 0.06 m).
+    # Off the commanded polyline (x, y, L·φ) by at most about the sagitta of a 5 mm chord.
     assert float(done["max_tracking_error_m"]) < 1e-4, done
-    js = system.inbox["joint_states"].messages[-1]
-    assert list(js.name) == JOINTS and len(js.position) == 6
+
+
+def test_in_place_rotations_end_turned(system):
+    """Turns of 0.3, 0.6 and 1.0 rad on the spot, each from where the last one ended, then back to 0."""
+    for a, b in [(0.0, 0.3), (0.3, -0.3), (-0.3, 0.7), (0.7, 0.0)]:
+        path = np.array([[0.6, 0.45, a], [0.6, 0.45, b]])
+        out, done, joints = run_path(system, path)
+        assert_ends_at(system, path, joints)
+        assert float(done["max_tracking_error_m"]) < 1e-4, done
+
+
+def test_straight_line_that_once_went_back_in_time(system):
+    path = np.column_stack([np.linspace(0.46380, 0.37134, 8), np.linspace(0.39371, 0.40480, 8), np.zeros(8)])
+    out, done, joints = run_path(system, path)
+    assert_ends_at(system, path, joints)
+
+
+def sentinel(client, n_traj: int) -> None:
+    """A good path after a bad one: once its trajectory arrives, nothing else may have come before it."""
+    out = client.outcome(client.publish_path(circle((0.6, 0.45), 0.05, 30)), timeout=30.0)
+    assert out is not None and out["status"] == "ok", out
+    assert trajectory_for(client, out, n_traj) is not None
+    assert len(client.inbox["trajectory"].messages) == n_traj + 1    # the same topic is ordered
 
 
 BAD_PATHS = [
@@ -128,7 +188,7 @@ BAD_PATHS = [
      "frame_id 'map' is not the expected 'prrr_base'"),
     ("unreachable", lambda c: c.publish_path(circle((0.05, 1.05), 0.03, 20, phi=2.0)),
      "no actuator setting found that reaches every pose"),
-    ("too long", lambda c: c.publish_path(circle((0.6, 0.45), 0.05, 600)), "more than max_poses = 500"),
+    ("too long", lambda c: c.publish_path(circle((0.6, 0.45), 0.05, 600)), "more than the maximum of 500"),
     ("too long a way", lambda c: c.publish_path([[0.4 + 0.4 * (i % 2), 0.45, 0.0] for i in range(400)]),
      "more than max_path_length = 100 m"),
     ("outside", lambda c: c.publish_path(np.array([[0.5, 0.4, 0.0], [2.0, 0.4, 0.0]])), "outside the workspace"),
@@ -143,12 +203,7 @@ def test_bad_path_is_refused_and_the_next_one_served(system, name, send, reason)
     out = system.outcome(stamp, timeout=15.0)
     assert out is not None, name
     assert out["status"] == "error" and out["level"] == b"\x02" and reason in out["reason"], out
-    good = system.publish_path(circle((0.6, 0.45), 0.05, 30))
-    assert system.outcome(good, timeout=15.0)["status"] == "ok"
-    # Exactly one trajectory since the bad path: the good one's.
-    assert system.inbox["trajectory"].wait_for(lambda m: True, 5.0, since=n_traj) is not None
-    time.sleep(0.3)
-    assert len(system.inbox["trajectory"].messages) == n_traj + 1
+    sentinel(system, n_traj)
     assert len(system.outcomes(stamp)) == 1
 
 
@@ -161,36 +216,142 @@ def test_non_planar_pose_is_refused(system):
     system.path_pub.publish(msg)
     out = system.outcome((777, 0), timeout=15.0)
     assert out["status"] == "error" and "pose 3 is not planar" in out["reason"], out
-    time.sleep(0.3)
-    assert len(system.inbox["trajectory"].messages) == n_traj
+    sentinel(system, n_traj)
 
 
-def test_newest_path_wins_and_every_path_has_one_outcome(system):
+def set_params(client, node: str, **values):
+    """Set parameters of ``node`` with rclpy's AsyncParameterClient; the results, one per parameter."""
+    pc = AsyncParameterClient(client.node, node)
+    assert pc.wait_for_services(timeout_sec=15.0), f"no parameter services of {node}"
+    # Idempotent: a request lost to one-sided discovery (the server not yet seeing our reply reader) is sent again.
+    for _ in range(3):
+        future = pc.set_parameters([Parameter(name, value=v) for name, v in values.items()])
+        deadline = time.monotonic() + 5.0
+        while not future.done() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        if future.done():
+            return future.result().results
+    raise AssertionError(f"no answer from {node} to {values}")
+
+
+def test_newest_path_wins_while_the_planner_is_busy(system):
     assert wait_idle(system) is not None
-    stamps = [system.publish_path(circle((0.6, 0.45), 0.04 + 0.01 * i, 40)) for i in range(5)]
-    outs = [system.outcome(s, timeout=20.0) for s in stamps]
+    # Keep the planner busy: the unchanged fitness with no stagnation stop runs for its whole budget.
+    assert all(r.successful for r in set_params(system, "prrr_planner", variant="u/s", stagnation=0,
+                                                 time_budget_ms=1500.0, max_evaluations=100_000_000))
+    try:
+        busy = system.publish_path(circle((0.6, 0.45), 0.1, 200))
+        started = system.status(system.node_status, lambda v: v["state"] == "planning", 10.0, system.mark())
+        assert started is not None
+        stamps = [system.publish_path(circle((0.6, 0.45), 0.04 + 0.01 * i, 40)) for i in range(5)]
+        outs = [system.outcome(s, timeout=30.0) for s in [busy] + stamps]
+        assert all(o is not None for o in outs)
+        assert outs[0]["status"] == "ok"
+        assert [o["status"] for o in outs[1:-1]] == ["superseded"] * 4, [o["status"] for o in outs]
+        assert all(f"superseded by path {outs[-1]['path_seq']}" in o["reason"] for o in outs[1:-1])
+        assert outs[-1]["status"] == "ok"
+        for s in [busy] + stamps:
+            assert len(system.outcomes(s)) == 1
+    finally:
+        assert all(r.successful for r in set_params(system, "prrr_planner", variant="c/m", stagnation=25,
+                                                     time_budget_ms=20000.0, max_evaluations=50_000))
+
+
+def rss_kib(pid: int) -> int:
+    for line in open(f"/proc/{pid}/status"):
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1])
+    raise AssertionError("no VmRSS")
+
+
+def test_a_burst_of_1000_paths_gets_1000_outcomes(running):
+    client = running.client
+    assert wait_idle(client) is not None
+    planner = running.procs["planner"]
+    before = rss_kib(planner.pid)
+    mark = client.mark()
+    stamps = [client.publish_path(np.array([[0.58, 0.45, 0.0], [0.58 + 0.0001 * (i % 50 + 1), 0.45, 0.0]]))
+              for i in range(1000)]
+    keys = {f"{s[0]}.{s[1]:09d}" for s in stamps}
+    seen: dict[str, int] = {}
+
+    def counted(arr):
+        for st in arr.status:
+            if st.name == client.path_status:
+                key = next((kv.value for kv in st.values if kv.key == "path_stamp"), None)
+                if key in keys:
+                    seen[key] = seen.get(key, 0) + 1
+        return len(seen) == len(keys)
+
+    assert client.inbox["diagnostics"].wait_for(counted, 120.0, since=mark) is not None, len(seen)
+    time.sleep(1.0)                             # a duplicate would have arrived by now; the sentinel follows
+    sentinel_stamp = client.publish_path(circle((0.6, 0.45), 0.05, 30))
+    assert client.outcome(sentinel_stamp, timeout=30.0)["status"] == "ok"
+    counts = {}
+    for arr in client.inbox["diagnostics"].messages[mark:]:
+        for st in arr.status:
+            key = next((kv.value for kv in st.values if kv.key == "path_stamp"), None)
+            if st.name == client.path_status and key in keys:
+                counts[key] = counts.get(key, 0) + 1
+    assert len(counts) == 1000 and set(counts.values()) == {1}
+    assert planner.poll() is None and running.procs["controller"].poll() is None
+    assert rss_kib(planner.pid) - before < 50_000, (before, rss_kib(planner.pid))
+
+
+def test_stream_of_paths_while_the_robot_moves_is_accepted(system):
+    """20 Hz of paths with the controller executing: every trajectory reported ok is accepted."""
+    assert wait_idle(system) is not None
+    mark = system.mark()
+    rng = np.random.default_rng(7)
+    stamps = []
+    for _ in range(40):
+        stamps.append(system.publish_path(circle((rng.uniform(0.55, 0.65), rng.uniform(0.42, 0.5)),
+                                                 rng.uniform(0.03, 0.06), 30)))
+        time.sleep(0.05)
+    outs = [system.outcome(s, timeout=30.0) for s in stamps]
     assert all(o is not None for o in outs)
-    assert outs[-1]["status"] == "ok"
-    for s, o in zip(stamps, outs):
-        assert len(system.outcomes(s)) == 1
-        assert o["status"] == "ok" or "superseded by path" in o["reason"]
+    ok = [o for o in outs if o["status"] == "ok"]
+    assert len(ok) >= 20, [o["reason"] for o in outs if o["status"] != "ok"]
+    for o in ok:
+        answer = system.controller_status(lambda v, k=o["trajectory_stamp"]: v.get("trajectory_stamp") == k,
+                                          10.0, since=mark)
+        assert answer is not None and answer.get("accepted") == "true", answer
+    assert system.controller_status(lambda v: v["message"] == "trajectory done", 30.0, since=mark) is not None
 
 
-def _trajectory(names, times, positions, velocities=None):
+def _trajectory(names, times, positions, velocities=None, stamp_ns=0, accelerations=None):
     msg = JointTrajectory(joint_names=names)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = stamp_ns // NS, stamp_ns % NS
     for i, (t, p) in enumerate(zip(times, positions)):
-        pt = JointTrajectoryPoint(positions=[float(v) for v in p],
-                                  time_from_start=Duration(sec=int(t), nanosec=int((t % 1) * 1e9)))
+        ns = int(round(t * NS))
+        pt = JointTrajectoryPoint(positions=[float(v) for v in p], time_from_start=Duration(sec=ns // NS,
+                                                                                           nanosec=ns % NS))
         if velocities is not None:
             pt.velocities = [float(v) for v in velocities[i]]
+        if accelerations is not None:
+            pt.accelerations = [float(v) for v in accelerations[i]]
         msg.points.append(pt)
     return msg
 
 
+def refused(client, msg, reason: str) -> bool:
+    mark = client.mark()
+    client.trajectory_pub.publish(msg)
+    return client.controller_status(lambda v: v["message"].startswith("trajectory refused") and reason in v["message"],
+                                    10.0, since=mark) is not None
+
+
+def accepted_and_done(client, msg, timeout=20.0) -> bool:
+    mark = client.mark()
+    client.trajectory_pub.publish(msg)
+    if client.controller_status(lambda v: v.get("accepted") == "true", 10.0, since=mark) is None:
+        return False
+    return client.controller_status(lambda v: v["message"] == "trajectory done", timeout, since=mark) is not None
+
+
 def test_malformed_trajectories_are_refused_by_the_controller(system):
     assert wait_idle(system) is not None
-    js = system.inbox["joint_states"].messages[-1]
-    here = np.array(js.position)
+    here = joints_now(system)
     later = here + np.r_[0.01, 0.01, 0.01, 0.0, 0.0, 0.0]
     cases = [
         (_trajectory(JOINTS[:5], [0.5], [here[:5]]), "joint_names must be exactly"),
@@ -199,78 +360,84 @@ def test_malformed_trajectories_are_refused_by_the_controller(system):
         (_trajectory(JOINTS, [0.5], [np.r_[np.nan, here[1:]]]), "non-finite"),
         (_trajectory(JOINTS, [0.5], [np.r_[0.9, here[1:]]]), "prismatic_1 = 0.9000 is outside its limits"),
         (_trajectory(JOINTS, [0.5], [here], velocities=[here[:4]]), "velocities for 6 joints"),
+        (_trajectory(JOINTS, [0.5], [later], accelerations=[here[:4]]), "accelerations for 6 joints"),
         (JointTrajectory(joint_names=JOINTS), "no points"),
-        (_trajectory(JOINTS, [0.0], [later]), "not the current joint state"),
+        (_trajectory(JOINTS, [0.0], [later]), "is not the joint state where it takes over"),
     ]
     for msg, reason in cases:
-        mark = system.mark()
-        system.trajectory_pub.publish(msg)
-        got = system.controller_status(lambda v, r=reason: v["message"].startswith("trajectory refused")
-                                       and r in v["message"], 10.0, since=mark)
-        assert got is not None, reason
+        assert refused(system, msg, reason), reason
     # Longer than the controller's max_waypoints (lowered live for the test): refused before any work.
-    (res,) = _set(system, node="prrr_controller", max_waypoints=3)
-    assert res.successful
-    mark = system.mark()
-    system.trajectory_pub.publish(_trajectory(JOINTS, [0.5, 1.0, 1.5, 2.0], [later] * 4))
-    assert system.controller_status(lambda v: "more than max_waypoints = 3" in v["message"], 10.0,
-                                    since=mark) is not None
-    (res,) = _set(system, node="prrr_controller", max_waypoints=25_000)
-    assert res.successful
-    # Still serving: a valid trajectory (the first point 0.5 s away, joints in another order) is executed.
-    mark = system.mark()
-    system.trajectory_pub.publish(_trajectory(list(reversed(JOINTS)), [0.5], [later[::-1]]))
-    assert system.controller_status(lambda v: v["message"].startswith("executing 2 waypoints"), 10.0,
-                                    since=mark) is not None
-    done = system.controller_status(lambda v: v["message"] == "trajectory done", 10.0, since=mark)
-    assert done is not None
+    assert set_params(system, "prrr_controller", max_waypoints=3)[0].successful
+    assert refused(system, _trajectory(JOINTS, [0.5, 1.0, 1.5, 2.0], [later] * 4), "more than max_waypoints = 3")
+    assert set_params(system, "prrr_controller", max_waypoints=25_000)[0].successful
+    # Still serving: a valid trajectory (first point 0.5 s away, joints in another order) is executed.
+    assert accepted_and_done(system, _trajectory(list(reversed(JOINTS)), [0.5], [later[::-1]]))
 
 
-def test_new_trajectory_preempts_the_running_one(system):
+def elbow_flipped(joints: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """Chain 1's crank mirrored about G_1-P_1: the same pose, elbow left instead of right."""
+    cfg = ROBOT.config
+    p1 = ROBOT.platform_joints(pose)
+    g = cfg.base_joints[0] + joints[0] * cfg.rail_directions[0]
+    d = np.array([p1.px[0, 0], p1.py[0, 0]]) - g
+    out = joints.copy()
+    out[3] = 2 * np.arctan2(d[1], d[0]) - joints[3]
+    return out
+
+
+def test_an_unassemblable_interpolation_is_refused_and_does_not_jam(system):
     assert wait_idle(system) is not None
-    here = np.array(system.inbox["joint_states"].messages[-1].position)
-    slow = here + np.r_[0.05, 0.0, 0.0, 0.0, 0.0, 0.0]
-    quick = here + np.r_[0.0, 0.02, 0.0, 0.0, 0.0, 0.0]
-    mark = system.mark()
-    system.trajectory_pub.publish(_trajectory(JOINTS, [20.0], [slow]))          # 20 s for 5 cm
-    assert system.controller_status(lambda v: v["message"].startswith("executing"), 10.0, since=mark)
-    time.sleep(0.5)
-    mark = system.mark()
-    system.trajectory_pub.publish(_trajectory(JOINTS, [0.5], [quick]))
-    assert system.controller_status(lambda v: v["message"].startswith("executing 2 waypoints over 0.500"), 10.0,
-                                    since=mark)
-    done = system.controller_status(lambda v: v["message"] == "trajectory done", 10.0, since=mark)
-    assert done is not None and done["trajectories_executed"]
-    js = system.inbox["joint_states"].wait_for(
-        lambda m: np.abs(np.array(m.position) - quick).max() < 1e-12, 5.0, since=0)
-    assert js is not None                    # ended at the new goal, not the preempted one
-    assert np.abs(np.array(system.inbox["joint_states"].messages[-1].position)[0] - slow[0]) > 0.01
+    here = joints_now(system)
+    pose = independent_fk(ROBOT.config, here[None], ROBOT.config.home_pose)[0]
+    flipped = elbow_flipped(here, pose)
+    assert independent_fk(ROBOT.config, flipped[None], pose)[0] == pytest.approx(pose, abs=1e-9)
+    assert refused(system, _trajectory(JOINTS, [0.0, 0.5], [here, flipped]), "cannot be assembled")
+    # The controller still takes the next valid trajectory from where it is.
+    assert accepted_and_done(system, _trajectory(JOINTS, [0.3], [here + np.r_[0.005, 0, 0, 0, 0, 0]]))
 
 
-def _set(client, node="prrr_planner", **params):
-    cli = client.node.create_client(SetParameters, f"/{node}/set_parameters")
-    assert cli.wait_for_service(timeout_sec=10.0)
-    req = SetParameters.Request()
-    for name, value in params.items():
-        pv = ParameterValue()
-        if isinstance(value, str):
-            pv.type, pv.string_value = ParameterType.PARAMETER_STRING, value
-        elif isinstance(value, int):
-            pv.type, pv.integer_value = ParameterType.PARAMETER_INTEGER, value
-        else:
-            pv.type, pv.double_value = ParameterType.PARAMETER_DOUBLE, float(value)
-        req.parameters.append(Parameter(name=name, value=pv))
-    # Setting parameters is idempotent, so a request lost to one-sided discovery is simply sent again.
-    for _ in range(3):
-        future = cli.call_async(req)
-        deadline = time.monotonic() + 5.0
-        while not future.done() and time.monotonic() < deadline:
-            time.sleep(0.02)
-        if future.done():
-            break
-    client.node.destroy_client(cli)
-    assert future.done(), f"no answer from /{node}/set_parameters to {params}"
-    return future.result().results
+def test_stamped_trajectory_takes_over_at_its_stamp(system):
+    assert wait_idle(system) is not None
+    here = joints_now(system)
+    away = here + np.r_[0.02, 0.02, 0.02, 0.0, 0.0, 0.0]
+    t1 = time.time_ns() + 300_000_000
+    first = _trajectory(JOINTS, [0.0, 2.0], [here, away], stamp_ns=t1)
+    expected = Timeline(here)
+    expected.switch(t1, CoreTrajectory(np.array([0.0, 2.0]), np.vstack([here, away]), None))
+    t2 = t1 + NS
+    at_t2 = expected.sample(t2).positions
+    second = _trajectory(JOINTS, [0.0, 0.5], [at_t2, here], stamp_ns=t2)
+    expected.switch(t2, CoreTrajectory(np.array([0.0, 0.5]), np.vstack([at_t2, here]), None))
+    mark = system.mark()
+    n_js = len(system.inbox["joint_states"].messages)
+    system.trajectory_pub.publish(first)
+    system.trajectory_pub.publish(second)
+    answers = [system.controller_status(lambda v, k=k: v.get("trajectory_stamp") == k, 10.0, since=mark)
+               for k in (f"{t1 // NS}.{t1 % NS:09d}", f"{t2 // NS}.{t2 % NS:09d}")]
+    assert all(a is not None and a.get("accepted") == "true" for a in answers), answers
+    assert system.inbox["joint_states"].wait_for(lambda m: stamp_ns(m) > t2 + 600_000_000, 10.0, since=n_js)
+    states = system.inbox["joint_states"].messages[n_js:]
+    between = [m for m in states if t1 < stamp_ns(m) < t2]
+    after = [m for m in states if t2 < stamp_ns(m) < t2 + 500_000_000]
+    assert len(between) > 50 and len(after) > 25
+    for m in between + after:                   # each joint state is the timeline at its own stamp
+        np.testing.assert_allclose(m.position, expected.sample(stamp_ns(m)).positions, atol=1e-9)
+
+
+def test_joint_states_never_stall_while_a_long_trajectory_is_validated(system):
+    assert wait_idle(system) is not None
+    here = joints_now(system)
+    n = 25_000
+    times = 1e-4 * np.arange(1, n + 1)
+    positions = here + np.outer(np.linspace(0, 1, n), np.r_[0.01, 0.0, 0.0, 0.0, 0.0, 0.0])
+    n_js = len(system.inbox["joint_states"].messages)
+    mark = system.mark()
+    system.trajectory_pub.publish(_trajectory(JOINTS, times, positions))
+    assert system.controller_status(lambda v: v.get("accepted") == "true", 60.0, since=mark) is not None
+    assert system.controller_status(lambda v: v["message"] == "trajectory done", 30.0, since=mark) is not None
+    stamps = np.array([stamp_ns(m) for m in system.inbox["joint_states"].messages[n_js:]]) / 1e6
+    assert len(stamps) > 100
+    assert np.diff(stamps).max() < 50.0, np.diff(stamps).max()
 
 
 def test_invalid_parameter_changes_are_refused(system):
@@ -278,16 +445,13 @@ def test_invalid_parameter_changes_are_refused(system):
            ({"time_budget_ms": -5.0}, ""), ({"frame_id": ""}, "frame_id must be a non-empty"),
            ({"map_file": "/tmp/other.npz"}, "read-only")]
     for change, reason in bad:
-        (res,) = _set(system, **change)
+        (res,) = set_params(system, "prrr_planner", **change)
         assert not res.successful, change
         assert reason.lower() in res.reason.lower(), (change, res.reason)
-    (res,) = _set(system, variant="u/m")
-    assert res.successful
-    stamp = system.publish_path(circle((0.6, 0.45), 0.05, 30))
-    out = system.outcome(stamp, timeout=15.0)
+    assert set_params(system, "prrr_planner", variant="u/m")[0].successful
+    out = system.outcome(system.publish_path(circle((0.6, 0.45), 0.05, 30)), timeout=15.0)
     assert out["status"] == "ok" and out["variant"] == "u/m"
-    (res,) = _set(system, variant="c/m")
-    assert res.successful
+    assert set_params(system, "prrr_planner", variant="c/m")[0].successful
 
 
 def test_node_status_counts_every_path_and_names_its_peers(system):
@@ -295,16 +459,25 @@ def test_node_status_counts_every_path_and_names_its_peers(system):
     since = system.mark()
     stamps = [system.publish_path(circle((0.6, 0.45), 0.05, 30)), system.publish_path([[0.6, 0.45, 0.0]])]
     assert all(system.outcome(s, timeout=15.0) is not None for s in stamps)
-    status = system.status(NODE_STATUS, lambda v: v["state"] == "idle", 10.0, since)
+    status = system.status(system.node_status, lambda v: v["state"] == "idle", 10.0, since)
     assert status is not None
     assert int(status["paths_received"]) == int(status["paths_answered"]) >= 2
     assert int(status["path_publishers"]) >= 1 and int(status["trajectory_subscribers"]) >= 2
+    assert int(status["joint_states_publishers"]) == 1
     controller = system.controller_status(lambda v: "trajectory_publishers" in v, 10.0, since)
     assert controller is not None and int(controller["trajectory_publishers"]) >= 2
 
 
+def test_statuses_name_the_instance(system):
+    since = system.mark()
+    assert system.status(system.node_status, lambda v: True, 5.0, since) is not None
+    arr = system.inbox["diagnostics"].wait_for(
+        lambda a: any(s.name == "/prrr_controller: execution" for s in a.status), 5.0, since)
+    assert arr is not None and {s.hardware_id for s in arr.status} == {"prrr"}
+
+
 def test_late_subscriber_sees_the_last_result(system, domain_id):
-    """transient_local: a new subscriber (another process) still gets the last actuator setting."""
+    """transient_local: a new subscriber (another process) still gets the last actuator setting and markers."""
     code = ("import rclpy, sys, time\n"
             "from rclpy.qos import QoSProfile, DurabilityPolicy, ReliabilityPolicy\n"
             "from sensor_msgs.msg import JointState\n"
@@ -315,32 +488,77 @@ def test_late_subscriber_sees_the_last_result(system, domain_id):
             "got = {}\n"
             "n.create_subscription(JointState, '/prrr_planner/redundant_actuators', lambda m: got.update(js=m), q)\n"
             "n.create_subscription(MarkerArray, '/prrr_planner/markers', lambda m: got.update(mk=m), q)\n"
+            "n.create_subscription(MarkerArray, '/prrr_controller/robot_markers', lambda m: got.update(rb=m), q)\n"
             "end = time.monotonic() + 15\n"
-            "while len(got) < 2 and time.monotonic() < end: rclpy.spin_once(n, timeout_sec=0.1)\n"
-            "print(len(got['js'].position), {m.ns for m in got['mk'].markers})\n")
+            "while len(got) < 3 and time.monotonic() < end: rclpy.spin_once(n, timeout_sec=0.1)\n"
+            "print(len(got['js'].position), {m.ns for m in got['mk'].markers}, {m.ns for m in got['rb'].markers})\n")
     out = subprocess.run([sys.executable, "-c", code], env=ros_environment(domain_id), capture_output=True,
                          text=True, timeout=60)
     assert out.returncode == 0, out.stderr
     assert out.stdout.startswith("3 ") and "optimization_points" in out.stdout and "discs" in out.stdout
+    assert "chains" in out.stdout and "platform" in out.stdout
 
 
-def test_map_for_another_robot_refuses_to_start(domain_id, tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "prrr_planner.nodes.planner_node", "--ros-args", "-p",
-                           f"map_file:={ROOT / 'config' / 'maps' / 'radius_map_r1.npz'}"],
-                          env=ros_environment(domain_id), capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 2
-    text = proc.stdout + proc.stderr
-    assert "redundancy r = 1, the robot uses r = 3" in text and "prrr-build-map" in text
-    bad = tmp_path / "robot.yaml"
-    bad.write_text("robot: [")
-    proc = subprocess.run([sys.executable, "-m", "prrr_planner.nodes.planner_node", "--ros-args", "-p",
-                           f"robot_config:={bad}"], env=ros_environment(domain_id), capture_output=True, text=True,
-                          timeout=60)
-    assert proc.returncode == 2 and "not valid YAML" in proc.stdout + proc.stderr
-    for module, arg, reason in [("planner_node", "swarm_size:=1", "out of range"),
-                                ("planner_node", "variant:=z/z", "variant must be one of"),
-                                ("controller_node", "rate_hz:=0.0", "out of range")]:
-        proc = subprocess.run([sys.executable, "-m", f"prrr_planner.nodes.{module}", "--ros-args", "-p", arg],
-                              env=ros_environment(domain_id), capture_output=True, text=True, timeout=60)
-        text = proc.stdout + proc.stderr
+def test_controller_restart_and_a_dead_controller(domain_id, tmp_path):
+    """State from a controller that has gone is never used; after a restart the first path starts at its state."""
+    nodes = {"planner": ("planner_node", FAST[:-4] + ["-p", "cartesian_speed_mps:=0.05"]),
+             "controller": ("controller_node", [])}
+    with running_nodes(nodes, domain_id=domain_id, namespace="restart", log_dir=tmp_path) as run:
+        client = run.client
+        mark = client.mark()
+        out = client.outcome(client.publish_path(circle((0.6, 0.45), 0.1, 60)), timeout=60.0)
+        assert out["status"] == "ok", out
+        assert client.controller_status(lambda v: v["state"] == "executing", 10.0, since=mark) is not None
+        run.procs["controller"].send_signal(signal.SIGKILL)            # mid-motion
+        run.procs["controller"].wait(10)
+        time.sleep(0.6)                                                # its last state is now stale
+        out = client.outcome(client.publish_path(circle((0.6, 0.45), 0.05, 20)), timeout=30.0)
+        assert out["status"] == "error" and "no joint states" in out["reason"], out
+        with open(tmp_path / "controller2.log", "w") as log:
+            run.procs["controller"] = start_node("controller_node", "-r", "__ns:=/restart", domain_id=domain_id,
+                                                 log=log)
+            assert client.wait_for_nodes(timeout=60.0)
+            home = joints_now(client)
+            n_traj = len(client.inbox["trajectory"].messages)
+            out = client.outcome(client.publish_path(circle((0.62, 0.47), 0.05, 20)), timeout=30.0)
+            assert out["status"] == "ok", out
+            traj = trajectory_for(client, out, n_traj)
+            np.testing.assert_array_equal(traj.points[0].positions, home)   # the restarted controller's state
+    assert run.codes["planner"] == 0
+
+
+def test_help_prints_usage_without_joining_the_graph():
+    for module, words in [("planner_node", ["takeover_lead_ms", "~/path", "joint_states"]),
+                          ("controller_node", ["max_waypoints", "~/joint_trajectory", "robot_markers"])]:
+        proc = subprocess.run([sys.executable, "-m", f"prrr_planner.nodes.{module}", "--help"],
+                              env=ros_environment(99), capture_output=True, text=True, timeout=30)
+        assert proc.returncode == 0, proc.stderr
+        assert all(w in proc.stdout for w in words) and "usage: ros2 run prrr_planner" in proc.stdout
+
+
+def test_start_up_errors_are_one_line_and_exit_2(domain_id, tmp_path):
+    bad_yaml = tmp_path / "params.yaml"
+    bad_yaml.write_text("/**/prrr_planner:\n  ros__parameters: [\n")
+    cases = [("planner_node", ["--params-file", str(tmp_path / "missing.yaml")], "missing.yaml: no such file"),
+             ("controller_node", ["--params-file", str(bad_yaml)], "params.yaml: not valid YAML"),
+             ("planner_node", ["-p", f"map_file:={ROOT / 'config' / 'maps' / 'radius_map_r1.npz'}"],
+              "redundancy r = 1, the robot uses r = 3"),
+             ("planner_node", ["-p", "swarm_size:=1"], "out of range"),
+             ("planner_node", ["-p", "variant:=z/z"], "variant must be one of"),
+             ("controller_node", ["-p", "rate_hz:=0.0"], "out of range")]
+    robot = tmp_path / "robot.yaml"
+    robot.write_text("robot: [\n")
+    cases.append(("planner_node", ["-p", f"robot_config:={robot}"], "not valid YAML"))
+    for module, args, reason in cases:
+        proc = subprocess.run([sys.executable, "-m", f"prrr_planner.nodes.{module}", "--ros-args", *args],
+                              env=ros_environment(domain_id), capture_output=True, text=True, timeout=120)
+        text = (proc.stdout + proc.stderr).strip()
         assert proc.returncode == 2 and reason in text and "Traceback" not in text, text
+        assert len([line for line in text.splitlines() if "FATAL" in line or "cannot start" in line]) == 1, text
+
+
+def test_sigterm_stops_a_running_node_with_exit_0(domain_id, tmp_path):
+    with running_nodes({"controller": ("controller_node", [])}, domain_id=domain_id, namespace="sigterm",
+                       log_dir=tmp_path) as run:
+        assert run.procs["controller"].poll() is None
+    assert run.codes == {"controller": 0}, run.log("controller")

@@ -137,33 +137,69 @@ def check_motion(robot: Robot, trajectory: JointTrajectory, *, start_pose, min_d
         if count < T:
             return MotionCheck(False, f"waypoint {count} cannot be assembled (forward kinematics from the "
                                       "previous waypoint does not converge)", nan, float("nan"), count)
-    # Samples: every waypoint and substeps - 1 points between each pair, in time.
     n = max(int(substeps), 1)
+    # Segment by segment in chunks: no numpy call runs long, so a thread that checks a long trajectory
+    # never keeps another (the controller's execution) from the interpreter for more than a few ms.
+    per_chunk = max(_CHUNK_SAMPLES // n, 1)
+    lowest, det_ref, samples = np.inf, None, 0
+    for first in range(0, max(T - 1, 1), per_chunk):
+        seg = np.arange(first, min(first + per_chunk, T - 1)) if T > 1 else np.zeros(0, dtype=np.int64)
+        part = _check_segments(robot, trajectory, waypoint_poses, seg, n, min_dexterity, det_ref,
+                               last=first + per_chunk >= T - 1)
+        samples += part.samples
+        if not part.ok:
+            return MotionCheck(False, part.reason, nan, float("nan"), samples)
+        lowest, det_ref = min(lowest, part.min_dexterity), part.det_ref
+    return MotionCheck(True, "", waypoint_poses_from_fk(robot, trajectory, waypoint_poses), float(lowest), samples)
+
+
+_CHUNK_SAMPLES = 4096
+
+
+@dataclass(frozen=True)
+class _Part:
+    ok: bool
+    reason: str
+    min_dexterity: float
+    det_ref: float | None
+    samples: int
+
+
+def waypoint_poses_from_fk(robot: Robot, trajectory: JointTrajectory, waypoint_poses: np.ndarray) -> np.ndarray:
+    """The waypoint poses refined by FK from themselves (exact for the controller's tracking error)."""
+    q = trajectory.positions
+    fk = robot.forward_kinematics_batch(q[:, 3:], q[:, :3], waypoint_poses)
+    return np.where(fk.converged[:, None], fk.poses, waypoint_poses)
+
+
+def _check_segments(robot: Robot, trajectory: JointTrajectory, waypoint_poses: np.ndarray, seg: np.ndarray,
+                    n: int, min_dexterity: float, det_ref, last: bool) -> _Part:
+    """Check the samples of segments ``seg`` (waypoint i + k/n, k < n), plus the final waypoint if ``last``."""
+    times_all = trajectory.times
+    T = len(times_all)
     frac = np.arange(n) / n
-    seg = np.repeat(np.arange(T - 1), n)
-    s = np.tile(frac, T - 1)
-    times = np.r_[trajectory.times[seg] + s * np.diff(trajectory.times)[seg], trajectory.times[-1]]
-    seg = np.r_[seg, T - 2] if T > 1 else np.zeros(1, dtype=np.int64)
-    s = np.r_[s, 1.0] if T > 1 else np.zeros(1)
-    joints = trajectory.sample(times).positions if T > 1 else trajectory.positions[:1]
+    s = np.tile(frac, len(seg))
+    seg = np.repeat(seg, n)
+    if last:
+        seg = np.r_[seg, max(T - 2, 0)].astype(np.int64)
+        s = np.r_[s, 1.0 if T > 1 else 0.0]
     nxt = np.minimum(seg + 1, T - 1)
+    times = times_all[seg] + s * (times_all[nxt] - times_all[seg])
+    joints = trajectory.sample(times).positions if T > 1 else trajectory.positions[:1]
     guess = waypoint_poses[seg] + s[:, None] * (waypoint_poses[nxt] - waypoint_poses[seg])
     fk = robot.forward_kinematics_batch(joints[:, 3:], joints[:, :3], guess)
     L = robot.config.characteristic_length
 
-    def where(i: int) -> str:
+    def refuse(i: int, what: str) -> _Part:
         k = int(seg[i]) + (1 if s[i] == 1.0 else 0)
-        return f"at t = {times[i]:.4f} s (waypoint {k}" + ("" if s[i] in (0.0, 1.0) else f" + {s[i]:.2f}") + ")"
-
-    def refuse(i: int, what: str) -> MotionCheck:
-        return MotionCheck(False, f"{what} {where(i)}", nan, float("nan"), len(times))
+        where = f"at t = {times[i]:.4f} s (waypoint {k}" + ("" if s[i] in (0.0, 1.0) else f" + {s[i]:.2f}") + ")"
+        return _Part(False, f"{what} {where}", float("nan"), det_ref, len(times))
 
     if not fk.converged.all():
         return refuse(int(np.argmin(fk.converged)), "the motion cannot be assembled (forward kinematics fails)")
-    step = np.diff(waypoint_poses, axis=0) * [1.0, 1.0, L]
-    step = np.r_[np.linalg.norm(step, axis=1), 0.0] if T > 1 else np.zeros(1)
+    step = np.linalg.norm((waypoint_poses[nxt] - waypoint_poses[seg]) * [1.0, 1.0, L], axis=1)
     off = np.linalg.norm((fk.poses - guess) * [1.0, 1.0, L], axis=1)
-    jump = off > step[seg] + BRANCH_TOLERANCE
+    jump = off > step + BRANCH_TOLERANCE
     if jump.any():
         return refuse(int(np.argmax(jump)), "the platform would leave its assembly (another forward-kinematics "
                                             "branch)")
@@ -175,8 +211,9 @@ def check_motion(robot: Robot, trajectory: JointTrajectory, *, start_pose, min_d
     if mode.any():
         return refuse(int(np.argmax(mode)), "the motion leaves the working mode (a type-one singularity)")
     det = _det_a(st)
-    flip = np.sign(det) != np.sign(det[0])
-    if flip.any() or det[0] == 0:
+    ref = np.sign(det[0]) if det_ref is None else det_ref
+    flip = np.sign(det) != ref
+    if flip.any() or ref == 0:
         return refuse(int(np.argmax(flip)), "the motion crosses a type-two singularity (det A changes sign)")
     f = robot.dexterity_from_state(st)
     low = (f < min_dexterity) | (f <= 0)
@@ -189,8 +226,7 @@ def check_motion(robot: Robot, trajectory: JointTrajectory, *, start_pose, min_d
         i, j = np.argwhere(outside)[0]
         return refuse(int(i), f"{robot.config.joint_names[j]} = {joints[i, j]:.4f} leaves its limits "
                               f"[{lower[j]:.4f}, {upper[j]:.4f}]")
-    at_waypoint = np.r_[np.arange(0, len(times) - 1, n), len(times) - 1] if T > 1 else np.zeros(1, dtype=int)
-    return MotionCheck(True, "", fk.poses[at_waypoint], float(f.min()), len(times))
+    return _Part(True, "", float(f.min()), float(ref), len(times))
 
 
 def pose_distance_to_segment(pose, a, b, characteristic_length: float) -> float:

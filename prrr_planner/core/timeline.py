@@ -65,6 +65,12 @@ class Timeline:
     def segments(self) -> tuple[Segment, ...]:
         return tuple(self._segments)
 
+    def copy(self) -> Timeline:
+        """An independent copy (segments are immutable and shared)."""
+        other = Timeline(self._hold)
+        other._segments = list(self._segments)
+        return other
+
     def hold(self, positions) -> None:
         """Forget every trajectory and hold ``positions`` (6,) at rest from now on."""
         self._hold = np.array(positions, dtype=np.float64).reshape(6)

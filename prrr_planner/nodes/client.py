@@ -9,10 +9,13 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections import defaultdict
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
+from pathlib import Path as FilePath
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
@@ -63,6 +66,50 @@ def stop(proc: subprocess.Popen, timeout: float = 5.0) -> int:
             proc.kill()
             proc.wait(timeout)
     return proc.returncode
+
+
+@dataclass
+class Running:
+    """Nodes started by :func:`running_nodes`: the client, the processes, their logs and exit codes."""
+
+    client: PlannerClient
+    procs: dict
+    logs: dict
+    codes: dict = field(default_factory=dict)
+
+    def log(self, name: str) -> str:
+        return FilePath(self.logs[name]).read_text()
+
+
+@contextmanager
+def running_nodes(nodes: dict, *, domain_id: int | None = None, namespace: str = "", log_dir=None,
+                  timeout: float = 120.0, wait: bool = True):
+    """Start ``{name: (module, ros_args)}`` as processes, yield a :class:`Running` once they answer, stop them.
+
+    ``module`` is ``planner_node`` or ``controller_node``; a ``namespace`` is added to every node's
+    arguments and to the client's topic names. ``timeout`` covers the planner's first start, which
+    compiles its kernels unless they are cached. The exit codes are in ``codes`` after the block.
+    """
+    log_dir = FilePath(log_dir or tempfile.mkdtemp(prefix="prrr_nodes_"))
+    ns_args = ["-r", f"__ns:=/{namespace.strip('/')}"] if namespace.strip("/") else []
+    with ExitStack() as stack:
+        procs, logs = {}, {}
+        for name, (module, ros_args) in nodes.items():
+            logs[name] = log_dir / f"{name}.log"
+            handle = stack.enter_context(open(logs[name], "w"))
+            procs[name] = start_node(module, *ns_args, *ros_args, domain_id=domain_id, log=handle)
+        client = PlannerClient(namespace=namespace, name=f"prrr_client_{namespace.strip('/') or 'root'}_{os.getpid()}")
+        running = Running(client, procs, logs)
+        try:
+            modules = {m for m, _ in nodes.values()}
+            if wait and not client.wait_for_nodes(planner="planner_node" in modules,
+                                                  controller="controller_node" in modules, timeout=timeout):
+                raise RuntimeError("the nodes did not come up: " + " | ".join(
+                    f"{n}: {running.log(n)[-2000:]}" for n in nodes))
+            yield running
+        finally:
+            client.close()
+            running.codes.update({name: stop(proc) for name, proc in procs.items()})
 
 
 @dataclass

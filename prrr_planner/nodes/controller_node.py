@@ -39,8 +39,9 @@ from prrr_planner.core.motion_check import BRANCH_TOLERANCE, check_motion, pose_
 from prrr_planner.core.robot import Robot
 from prrr_planner.core.timeline import Timeline
 from prrr_planner.core.trajectory import JointTrajectory as CoreTrajectory
+from prrr_planner.nodes.cdr import decode_joint_trajectory, encode_joint_state, header_stamp
 from prrr_planner.nodes.common import COMMANDS, LATCHED, TRAJECTORIES, Diagnostics, Param, declare, help_text, robot_id
-from prrr_planner.nodes.conversions import MessageError, pose_msg, trajectory_arrays
+from prrr_planner.nodes.conversions import MessageError, pose_msg
 from prrr_planner.nodes.spin import run
 from prrr_planner.resources import default_robot_yaml
 
@@ -121,7 +122,7 @@ class ControllerNode(Node):
         self.pub_pose = self.create_publisher(PoseStamped, "~/end_effector_pose", COMMANDS)
         self.pub_markers = self.create_publisher(MarkerArray, "~/robot_markers", LATCHED)
         self.sub_trajectory = self.create_subscription(JointTrajectory, "~/joint_trajectory", self._on_trajectory,
-                                                       TRAJECTORIES)
+                                                       TRAJECTORIES, raw=True)
         self._inbox: queue.Queue = queue.Queue()
         self._validator = threading.Thread(target=self._validate_loop, name="prrr_controller_validator", daemon=True)
         self._validator.start()
@@ -143,36 +144,37 @@ class ControllerNode(Node):
         return SetParametersResult(successful=True)
 
     # -- commands ---------------------------------------------------------------------------------
-    def _on_trajectory(self, msg: JointTrajectory) -> None:
-        self._inbox.put(msg)                   # validated in arrival order, off the executor thread
+    def _on_trajectory(self, data: bytes) -> None:
+        self._inbox.put(data)                  # CDR bytes, decoded and validated in arrival order off this thread
 
     def _validate_loop(self) -> None:
         while True:
-            msg = self._inbox.get()
-            if msg is None:
+            data = self._inbox.get()
+            if data is None:
                 return
             try:
-                self._accept(msg)
+                self._accept(data)
             except MessageError as exc:
-                self._refuse(msg, str(exc))
+                self._refuse(data, str(exc))
             except Exception as exc:            # never let one message take the controller down
-                self._refuse(msg, f"internal error {type(exc).__name__}: {exc}")
+                self._refuse(data, f"internal error {type(exc).__name__}: {exc}")
 
-    def _refuse(self, msg, reason: str) -> None:
+    def _refuse(self, data: bytes, reason: str) -> None:
         self.refused += 1
         self.get_logger().error(f"trajectory refused: {reason}")
         self.diagnostics.report(STATUS, "error", f"trajectory refused: {reason}",
-                                {**self._values(), "refused": "true", "trajectory_stamp": _stamp(msg)})
+                                {**self._values(), "refused": "true", "trajectory_stamp": _stamp(data)})
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
 
-    def _accept(self, msg) -> None:
-        cmd = trajectory_arrays(msg, self.names, self.lower, self.upper, self.get_parameter("max_waypoints").value)
+    def _accept(self, data: bytes) -> None:
+        cmd = decode_joint_trajectory(data, self.names, self.lower, self.upper,
+                                      self.get_parameter("max_waypoints").value)
         given = ~np.isnan(cmd.velocities).all(axis=1)
         if given.any() and not given.all():
             raise MessageError("give velocities for every point or for none")
-        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        stamp_ns = cmd.stamp[0] * 1_000_000_000 + cmd.stamp[1]
         with self._lock:
             now = self._now_ns()
             resting = self.timeline.at_rest_after(now)
@@ -210,21 +212,29 @@ class ControllerNode(Node):
             if start < now and not self.timeline.at_rest_after(now):
                 raise MessageError(f"validation ended {(now - start) / 1e6:.1f} ms after its start time while the "
                                    "robot moves; stamp it later")
-            self.timeline.switch(max(start, now), trajectory)
+            start = max(start, now)
+            self.timeline.switch(start, trajectory)
             self.accepted += 1
         self.diagnostics.report(STATUS, "ok", f"accepted {len(times)} waypoints over {times[-1]:.3f} s",
-                                {**self._values(), "accepted": "true", "trajectory_stamp": _stamp(msg),
+                                {**self._values(), "accepted": "true", "trajectory_stamp": _stamp(data),
+                                 "takes_over_at": f"{start // 1_000_000_000}.{start % 1_000_000_000:09d}",
                                  "starts_in_s": f"{(start - now) * 1e-9:.4f}"})
+
+    def _between_waypoints(self, sample) -> tuple[np.ndarray, float]:
+        """(pose interpolated between the waypoint poses of a timeline sample, their distance in (x, y, L·φ))."""
+        traj = sample.segment.trajectory
+        i = sample.waypoint
+        if sample.finished or len(traj.times) < 2:
+            return traj.poses[-1].copy(), 0.0
+        h = traj.times[i + 1] - traj.times[i]
+        s = min(max((sample.t - traj.times[i]) / h, 0.0), 1.0)
+        d = traj.poses[i + 1] - traj.poses[i]
+        L = self.robot.config.characteristic_length
+        return traj.poses[i] + s * d, float(np.linalg.norm(d * [1.0, 1.0, L]))
 
     def _pose_at(self, sample) -> np.ndarray:
         """Platform pose of a timeline sample, by FK from its segment's waypoint poses."""
-        traj = sample.segment.trajectory
-        i = sample.waypoint
-        if sample.finished:
-            return traj.poses[-1].copy()
-        h = traj.times[i + 1] - traj.times[i]
-        s = min(max((sample.t - traj.times[i]) / h, 0.0), 1.0)
-        guess = traj.poses[i] + s * (traj.poses[i + 1] - traj.poses[i])
+        guess, _ = self._between_waypoints(sample)
         fk = self.robot.forward_kinematics(sample.positions[3:], sample.positions[:3], guess)
         return fk.pose if fk.converged else guess
 
@@ -239,9 +249,7 @@ class ControllerNode(Node):
                 self._advance(sample)
             joints, velocity, pose = self.joints.copy(), self.velocity.copy(), self.pose.copy()
         stamp = _time_msg(now)
-        js = JointState(name=list(self.names), position=joints.tolist(), velocity=velocity.tolist())
-        js.header.stamp = stamp
-        self.pub_joints.publish(js)
+        self.pub_joints.publish(encode_joint_state(self.names, joints, velocity, "", stamp))
         ps = PoseStamped(pose=pose_msg(pose))
         ps.header.stamp, ps.header.frame_id = stamp, self.get_parameter("frame_id").value
         self.pub_pose.publish(ps)
@@ -259,9 +267,12 @@ class ControllerNode(Node):
         if self.state != "executing":
             return
         target = sample.positions
-        fk = self.robot.forward_kinematics(target[3:], target[:3], self.pose)
+        # The platform follows by FK; Newton starts between the waypoint poses that the validation
+        # assembled, so it finds the same assembly (a jump beyond the step would be another one).
+        guess, step = self._between_waypoints(sample)
+        fk = self.robot.forward_kinematics(target[3:], target[:3], guess)
         L = self.robot.config.characteristic_length
-        if not fk.converged or np.linalg.norm((fk.pose - self.pose) * [1, 1, L]) > BRANCH_TOLERANCE:
+        if not fk.converged or np.linalg.norm((fk.pose - guess) * [1, 1, L]) > step + BRANCH_TOLERANCE:
             # Hold the last assembled state: the next valid trajectory starts from it.
             self.timeline.hold(self.joints)
             self._running_segment = None
@@ -311,8 +322,9 @@ def _time_msg(ns: int):
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
-def _stamp(msg) -> str:
-    return f"{msg.header.stamp.sec}.{msg.header.stamp.nanosec:09d}"
+def _stamp(data: bytes) -> str:
+    stamp = header_stamp(data)
+    return "" if stamp is None else f"{stamp[0]}.{stamp[1]:09d}"
 
 
 HELP = help_text("controller_node", "A simulated 3(P)RRR that executes joint trajectories like a "

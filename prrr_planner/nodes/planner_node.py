@@ -26,6 +26,7 @@ import threading
 import time
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point, PoseStamped
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import SetParametersResult
@@ -40,9 +41,10 @@ from prrr_planner.core.motion import MotionSettings, RobotState, motion_for_plan
 from prrr_planner.core.planner import Plan, PlannerSettings, RedundancyPlanner
 from prrr_planner.core.robot import Robot
 from prrr_planner.core.timeline import Timeline
-from prrr_planner.nodes.cdr import decode_path
+from prrr_planner.nodes.cdr import decode_path, encode_joint_state, encode_joint_trajectory, header_stamp
 from prrr_planner.nodes.common import (
     COMMANDS,
+    DIAGNOSTICS,
     LATCHED,
     PATHS,
     TRAJECTORIES,
@@ -52,7 +54,7 @@ from prrr_planner.nodes.common import (
     help_text,
     robot_id,
 )
-from prrr_planner.nodes.conversions import MessageError, poses_from_path_arrays, trajectory_msg, yaw_from_quaternion
+from prrr_planner.nodes.conversions import MessageError, poses_from_path_arrays, yaw_from_quaternion
 from prrr_planner.nodes.spin import run
 from prrr_planner.resources import default_map, default_robot_yaml
 
@@ -78,6 +80,9 @@ PARAMETERS = {
     "takeover_lead_ms": Param(100.0, "a new trajectory takes over this long after it is planned [ms]", 1.0,
                               10_000.0),
     "max_state_age_s": Param(0.5, "joint states older than this are never used [s]", 0.01, 60.0),
+    "confirm_with_controller": Param(True, "report ok only once the controller's diagnostics accept the "
+                                           "trajectory; false next to a controller that publishes none "
+                                           "(ros2_control's joint_trajectory_controller)"),
     "controller_name": Param("prrr_controller", "controller node name; trajectories go to "
                                                 "<name>/joint_trajectory (relative)", read_only=True),
     "frame_id": Param("prrr_base", "frame id paths must be given in"),
@@ -148,6 +153,11 @@ class PlannerNode(Node):
         self.sub_joints = self.create_subscription(JointState, "joint_states", self._on_joint_states, COMMANDS)
         self.sub_pose = self.create_subscription(PoseStamped, f"{controller}/end_effector_pose", self._on_pose,
                                                  COMMANDS)
+        # The controller's answers to our trajectories (accepted, and when it takes over; or refused).
+        self._controller_status = f"{self.get_namespace().rstrip('/')}/{controller}: execution"
+        self._answers: dict[str, tuple[bool, int, str]] = {}
+        self.sub_answers = self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics,
+                                                    DIAGNOSTICS)
 
         self._state = threading.Condition()      # the robot's last reported state
         self._joints = None                      # (stamp_ns, positions (6,), velocities (6,), received monotonic)
@@ -216,6 +226,28 @@ class PlannerNode(Node):
         if np.all(np.isfinite(pose)):
             with self._state:
                 self._pose = pose
+
+    def _on_diagnostics(self, arr: DiagnosticArray) -> None:
+        for st in arr.status:
+            if st.name != self._controller_status:
+                continue
+            v = {kv.key: kv.value for kv in st.values}
+            key = v.get("trajectory_stamp")
+            if not key or not (v.get("accepted") == "true" or v.get("refused") == "true"):
+                continue
+            sec, _, nsec = v.get("takes_over_at", "0.0").partition(".")
+            answer = (v.get("accepted") == "true", int(sec) * 1_000_000_000 + int(nsec or 0), st.message)
+            with self._state:
+                self._answers[key] = answer
+                while len(self._answers) > 256:
+                    self._answers.pop(next(iter(self._answers)))
+                self._state.notify_all()
+
+    def _answer(self, key: str, timeout: float):
+        """The controller's answer to the trajectory stamped ``key``: (accepted, takes over at [ns], message)."""
+        with self._state:
+            self._state.wait_for(lambda: key in self._answers, timeout=timeout)
+            return self._answers.pop(key, None)
 
     def _on_path(self, data: bytes) -> None:
         with self._cond:                          # only enqueue: the worker decodes and plans
@@ -302,12 +334,12 @@ class PlannerNode(Node):
 
     def _handle(self, seq: int, data: bytes, planner: RedundancyPlanner, values: dict) -> None:
         t0 = time.perf_counter()
+        stamp = _stamp_of(data)
         try:
             arrays = decode_path(data)
         except MessageError as exc:
-            self._report(seq, "", "error", str(exc), None)
+            self._report(seq, stamp, "error", str(exc), None)
             return
-        stamp = _ns_key(arrays.stamp[0] * 1_000_000_000 + arrays.stamp[1])
         try:
             poses = poses_from_path_arrays(arrays, values["frame_id"])
         except MessageError as exc:
@@ -337,8 +369,24 @@ class PlannerNode(Node):
                          "time; raise takeover_lead_ms", plan)
             return
         traj = motion.trajectory
-        self._publish(plan, traj, start_ns, values)
+        before = self._sent.copy()
         self._sent.switch(start_ns, traj)
+        self._publish(plan, traj, start_ns, values)
+        if values["confirm_with_controller"]:
+            answer = self._answer(_ns_key(start_ns), timeout=values["takeover_lead_ms"] / 1e3 + 1.0)
+            if answer is None:
+                self._sent = None                 # unknown: the next path checks the joint states again
+                self._report(seq, stamp, "error", "the controller did not answer the trajectory (is it running? "
+                             "next to a controller without diagnostics set confirm_with_controller:=false)", plan)
+                return
+            accepted, takes_over, message = answer
+            if not accepted:
+                self._sent = before
+                self._report(seq, stamp, "error", f"the controller refused the trajectory: {message}", plan)
+                return
+            if takes_over != start_ns:            # it started late (it was at rest): follow its clock
+                self._sent = before
+                self._sent.switch(takes_over, traj)
         self._last_pose = plan.trajectory_points[-1]
         total_ms = (time.perf_counter() - t0) * 1e3
         self._report(seq, stamp, "ok", motion.message, plan, extra={
@@ -350,13 +398,13 @@ class PlannerNode(Node):
     def _publish(self, plan: Plan, traj, start_ns: int, values: dict) -> None:
         cfg = self.robot.config
         free = [cfg.prismatic_joints[i] for i in self.robot.free_actuators]
-        js = JointState(name=free, position=[float(v) for v in plan.q_r])
-        js.header.stamp = self.get_clock().now().to_msg()
-        js.header.frame_id = values["frame_id"]
-        self.pub_actuators.publish(js)
-        self.pub_trajectory.publish(trajectory_msg(cfg.joint_names, traj.times, traj.positions, traj.velocities,
-                                                   values["frame_id"], stamp=(start_ns // 1_000_000_000,
-                                                                              start_ns % 1_000_000_000)))
+        # Encoded with numpy and published as CDR bytes: rclpy's message objects cost ~40x more.
+        self.pub_actuators.publish(encode_joint_state(free, plan.q_r, None, values["frame_id"],
+                                                      self.get_clock().now().to_msg()))
+        self.pub_trajectory.publish(encode_joint_trajectory(cfg.joint_names, traj.times, traj.positions,
+                                                            traj.velocities, values["frame_id"],
+                                                            stamp=(start_ns // 1_000_000_000,
+                                                                   start_ns % 1_000_000_000)))
 
     # -- outputs ----------------------------------------------------------------------------------
     def _diagnose(self) -> None:
@@ -445,11 +493,8 @@ class PlannerNode(Node):
 
 def _stamp_of(data: bytes) -> str:
     """The header stamp of a serialized path as 'sec.nanosec', which its outcome names; '' if garbled."""
-    try:
-        sec, nanosec = decode_path(data).stamp
-    except MessageError:
-        return ""
-    return f"{sec}.{nanosec:09d}"
+    stamp = header_stamp(data)
+    return "" if stamp is None else f"{stamp[0]}.{stamp[1]:09d}"
 
 
 def _ns_key(ns: int) -> str:
