@@ -13,8 +13,9 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{package_name}"]),
         (f"share/{package_name}", ["package.xml"]),
-        (f"share/{package_name}/config", glob("config/*.yaml")),
+        (f"share/{package_name}/config", sorted(glob("config/*.yaml") + glob("config/*.rviz"))),
         (f"share/{package_name}/config/maps", glob("config/maps/*.npz")),
+        (f"share/{package_name}/launch", glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools", "numpy", "scipy", "PyYAML", "tqdm"],
     extras_require={
@@ -30,7 +31,8 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
-            # ros2 run prrr_planner <name>
+            # One name per tool. setup.cfg installs them into lib/prrr_planner, where `ros2 run prrr_planner
+            # <name>` finds them; a pip install puts the same names into the environment's bin/.
             "planner_node = prrr_planner.nodes.planner_node:main",
             "controller_node = prrr_planner.nodes.controller_node:main",
             "demo = prrr_planner.tools.demo:main",
@@ -39,13 +41,9 @@ setup(
             "bench = prrr_planner.tools.bench:main",
             "bench_latency = prrr_planner.tools.bench_latency:main",
             "bench_criterion = prrr_planner.tools.bench_criterion:main",
-            # the same on PATH in the venv
-            "prrr-demo = prrr_planner.tools.demo:main",
-            "prrr-build-map = prrr_planner.tools.build_map:main",
-            "prrr-plot-map = prrr_planner.tools.plot_map:main",
-            "prrr-bench = prrr_planner.tools.bench:main",
-            "prrr-bench-latency = prrr_planner.tools.bench_latency:main",
-            "prrr-bench-criterion = prrr_planner.tools.bench_criterion:main",
+            "bench_messages = prrr_planner.tools.bench_messages:main",
+            "bench_plan = prrr_planner.tools.bench_plan:main",
+            "soak = prrr_planner.tools.soak:main",
         ],
     },
 )

@@ -1,7 +1,11 @@
-# Parameters of the prrr_planner and prrr_controller nodes (ros2 run ... --ros-args --params-file).
+# Parameters of the prrr_planner and prrr_controller nodes (ros2 run ... --ros-args --params-file, or
+# ros2 launch prrr_planner prrr.launch.py params_file:=...).
+# Keyed /**/<node name> so one file applies to the nodes under any namespace (/robot1/prrr_planner, ...);
+# a plain "prrr_planner:" key would match only the node at the root and be ignored silently elsewhere.
 # Units in the names: _ms milliseconds, _mps metres per second, _hz hertz; the rest is SI.
-prrr_planner:
+/**/prrr_planner:
   ros__parameters:
+    robot_id: ""                  # "" = the namespace, or "prrr" at the root; names this robot in diagnostics hardware_id
     robot_config: ""              # "" = share/prrr_planner/config/robot.yaml
     map_file: ""                  # "" = share/prrr_planner/config/maps/radius_map_r<r>.npz for the config's r
     variant: "c/m"                # u/s, c/s, u/m or c/m (paper Table II)
@@ -14,12 +18,18 @@ prrr_planner:
     cartesian_speed_mps: 0.1
     reconfiguration_speed_mps: 0.05
     min_dexterity: 0.05           # plans and reconfigurations below this are refused
+    motion_substeps: 4            # samples of the continuous motion checked between waypoints
+    takeover_lead_ms: 100.0       # a new trajectory takes over this long after it is planned
+    max_state_age_s: 0.5          # joint states older than this are never used
+    confirm_with_controller: true # ok only once the controller's diagnostics accept the trajectory; false
+                                  # next to a controller that publishes none (ros2_control's JTC)
     controller_name: "prrr_controller"
     frame_id: "prrr_base"
     max_poses: 10000
     max_path_length_m: 100.0      # longer paths are refused (bounds the work per path)
-prrr_controller:
+/**/prrr_controller:
   ros__parameters:
+    robot_id: ""                  # "" = the namespace, or "prrr" at the root; names this robot in diagnostics hardware_id
     robot_config: ""
     rate_hz: 100.0
     frame_id: "prrr_base"

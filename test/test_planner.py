@@ -278,7 +278,7 @@ def test_from_files_refuses_a_map_of_another_robot(tmp_path):
     data["robot"]["chains"][0]["link_lengths"] = [0.61, 0.6]
     other = tmp_path / "robot.yaml"
     other.write_text(yaml.safe_dump(data))
-    with pytest.raises(ValueError, match="another robot geometry.*prrr-build-map --robot"):
+    with pytest.raises(ValueError, match="another robot geometry.*ros2 run prrr_planner build_map --robot"):
         RedundancyPlanner.from_files(other, MAP3)
 
 

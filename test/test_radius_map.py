@@ -186,12 +186,13 @@ def rewrite(path, **changes):
 def test_truncated_file_is_a_clear_error(robot, small_map_file):
     data = small_map_file.read_bytes()
     small_map_file.write_bytes(data[: len(data) // 2])
-    with pytest.raises(MapFileError, match=r"truncated or not a map file; rebuild it with: prrr-build-map"):
+    with pytest.raises(MapFileError,
+                       match=r"truncated or not a map file; rebuild it with: ros2 run prrr_planner build_map"):
         load_map(small_map_file, robot)
 
 
 def test_missing_file_is_a_clear_error(robot, tmp_path):
-    with pytest.raises(MapFileError, match=r"does not exist; rebuild it with: prrr-build-map"):
+    with pytest.raises(MapFileError, match=r"does not exist; rebuild it with: ros2 run prrr_planner build_map"):
         load_map(tmp_path / "nope.npz", robot)
 
 
@@ -199,13 +200,13 @@ def test_wrong_version_is_a_clear_error(robot, small_map_file):
     with np.load(small_map_file, allow_pickle=False) as data:
         meta = json.loads(str(data["meta"]))
     rewrite(small_map_file, meta=np.array(json.dumps({**meta, "format_version": 99})))
-    with pytest.raises(MapFileError, match=r"format version 99.*prrr-build-map .*--redundancy 3"):
+    with pytest.raises(MapFileError, match=r"format version 99.*ros2 run prrr_planner build_map .*--redundancy 3"):
         load_map(small_map_file, robot)
 
 
 def test_wrong_geometry_and_redundancy_are_clear_errors(robot, small_map_file):
     other = Robot(dataclasses.replace(robot.config, characteristic_length=0.3))
-    with pytest.raises(MapFileError, match=r"another robot geometry.*prrr-build-map"):
+    with pytest.raises(MapFileError, match=r"another robot geometry.*ros2 run prrr_planner build_map"):
         load_map(small_map_file, other)
     with pytest.raises(MapFileError, match=r"redundancy r = 3, the robot uses r = 1.*--redundancy 1"):
         load_map(small_map_file, robot.with_redundancy(1))

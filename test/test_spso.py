@@ -133,3 +133,29 @@ def test_callback_time_and_stagnation_stops():
 def test_bad_bounds(bounds, match):
     with pytest.raises(ValueError, match=match):
         spso(sphere, bounds)
+
+
+def test_steps_topology_informants_confinement():
+    from prrr_planner.core.spso import best_informants, confine, informant_links
+    rng = np.random.default_rng(3)
+    links = informant_links(rng, 40, 1.0 - (1.0 - 1.0 / 40) ** 3)
+    assert links.shape == (40, 40) and links.diagonal().all()
+    assert 0.03 < links[~np.eye(40, dtype=bool)].mean() < 0.12     # p = 0.073
+    pf = np.array([3.0, 1.0, 2.0, 1.0])
+    only_self = np.eye(4, dtype=bool)
+    np.testing.assert_array_equal(best_informants(only_self, pf), [0, 1, 2, 3])
+    np.testing.assert_array_equal(best_informants(np.ones((4, 4), dtype=bool), pf), [1, 1, 1, 1])  # first on ties
+    x, v = confine(np.array([[-2.0, 0.5], [0.2, 3.0]]), np.array([[-1.0, 0.1], [0.3, 4.0]]),
+                   np.array([-1.0, -1.0]), np.array([1.0, 1.0]))
+    np.testing.assert_array_equal(x, [[-1.0, 0.5], [0.2, 1.0]])
+    np.testing.assert_array_equal(v, [[0.5, 0.1], [0.3, -2.0]])
+
+
+def test_stop_rules_in_order():
+    from prrr_planner.core.spso import Swarm, stop_rule
+    s = Swarm(np.zeros((2, 1)), np.zeros((2, 1)), np.zeros((2, 1)), np.zeros(2), 0, evaluations=100,
+              since_improvement=5)
+    assert stop_rule(s, 100, 0.0, None, None) == "FE budget of 100 reached"
+    assert stop_rule(s, 101, 0.02, 0.01, 5) == "time budget of 10.0 ms reached"
+    assert stop_rule(s, 101, 0.0, 0.01, 5) == "no improvement in 5 iterations"
+    assert stop_rule(s, 101, 0.0, 0.01, 6) == ""

@@ -56,7 +56,7 @@ def disc_incidence(radius: np.ndarray, domain: np.ndarray, delta: float) -> sp.c
 
 
 def greedy_cover(incidence, *, progress: Callable[[int, int], None] | None = None,
-                 priority: np.ndarray | None = None) -> Cover:
+                 priority: np.ndarray | None = None, compiled: bool | None = None) -> Cover:
     """Greedy set cover with the lazy gain update; ties go to the lowest set index.
 
     Parameters
@@ -66,9 +66,17 @@ def greedy_cover(incidence, *, progress: Callable[[int, int], None] | None = Non
     progress : called as ``progress(covered, coverable)`` after each choice.
     priority : (n_sets,) non-negative ints: among sets of equal gain take the highest priority,
         then the lowest index.
+    compiled : for a dense incidence, run the compiled greedy (core/kernels.py; the same cover, all
+        integers); None: when numba is available. (Neither dense greedy calls ``progress``.)
     """
     if isinstance(incidence, np.ndarray):
-        return _greedy_cover_dense(incidence.astype(bool, copy=False), priority)
+        inc = incidence.astype(bool, copy=False)
+        if _compiled(compiled):
+            from . import kernels
+            rank, scale = _keys(np.zeros(inc.shape[0], dtype=np.int64), priority)
+            chosen, covered_by = kernels.greedy_cover_dense(inc, None if priority is None else rank, scale)
+            return Cover(chosen, covered_by)
+        return _greedy_cover_dense(inc, priority)
     inc = sp.csr_matrix(incidence, dtype=bool)
     inc.sum_duplicates()
     by_element = inc.T.tocsr()
@@ -93,6 +101,14 @@ def greedy_cover(incidence, *, progress: Callable[[int, int], None] | None = Non
         if progress is not None:
             progress(n_covered, coverable)
     return Cover(np.asarray(chosen, dtype=np.int64), covered_by)
+
+
+def _compiled(requested: bool | None) -> bool:
+    """Whether to run the compiled greedy: as requested, or (None) whenever numba is available."""
+    if requested is False:
+        return False
+    from . import kernels  # imports numba: only when a dense cover is first asked for
+    return kernels.use_compiled(True) if requested else kernels.available()
 
 
 def _keys(counts: np.ndarray, priority: np.ndarray | None) -> tuple[np.ndarray, int]:

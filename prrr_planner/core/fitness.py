@@ -9,6 +9,10 @@ as it falls to its personal best. Points are walked worst first (ascending order
 in the previous call), in blocks, so that most particles are closed after one point while the
 number of numpy calls per iteration stays small. ``block_growth=1`` walks one
 point at a time, exactly as in the paper.
+
+This is the readable reference. The planner runs the compiled form in ``core/kernels.py``
+(``CompiledObjective``, ``optimize_path``), which walks each particle one point at a time and
+returns the same FEs and q_r as ``block_growth=1`` (tested in test/test_kernels.py).
 """
 
 from __future__ import annotations

@@ -28,10 +28,10 @@ class MapFileError(ValueError):
 
 
 def rebuild_command(meta: dict | None, path, robot_yaml: str = "config/robot.yaml") -> str:
-    """The ``prrr-build-map`` command line that (re)builds the map at ``path``."""
+    """The ``ros2 run prrr_planner build_map`` command line that (re)builds the map at ``path``."""
     meta = meta or {}
     r = meta.get("redundancy", "<r>")
-    parts = [f"prrr-build-map --robot {robot_yaml} --redundancy {r}"]
+    parts = [f"ros2 run prrr_planner build_map --robot {robot_yaml} --redundancy {r}"]
     for key, flag in (("epsilon", "--epsilon"), ("delta", "--delta"), ("samples", "--samples"),
                       ("seed", "--seed")):
         if key in meta:

@@ -150,7 +150,7 @@ def check_motion(robot: Robot, trajectory: JointTrajectory, *, start_pose, min_d
         if not part.ok:
             return MotionCheck(False, part.reason, nan, float("nan"), samples)
         lowest, det_ref = min(lowest, part.min_dexterity), part.det_ref
-    return MotionCheck(True, "", waypoint_poses_from_fk(robot, trajectory, waypoint_poses), float(lowest), samples)
+    return MotionCheck(True, "", waypoint_poses, float(lowest), samples)
 
 
 _CHUNK_SAMPLES = 4096
@@ -163,13 +163,6 @@ class _Part:
     min_dexterity: float
     det_ref: float | None
     samples: int
-
-
-def waypoint_poses_from_fk(robot: Robot, trajectory: JointTrajectory, waypoint_poses: np.ndarray) -> np.ndarray:
-    """The waypoint poses refined by FK from themselves (exact for the controller's tracking error)."""
-    q = trajectory.positions
-    fk = robot.forward_kinematics_batch(q[:, 3:], q[:, :3], waypoint_poses)
-    return np.where(fk.converged[:, None], fk.poses, waypoint_poses)
 
 
 def _check_segments(robot: Robot, trajectory: JointTrajectory, waypoint_poses: np.ndarray, seg: np.ndarray,

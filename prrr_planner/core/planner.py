@@ -14,14 +14,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import kernels
 from .fitness import PathObjective
 from .map_file import load_map
 from .path_cover import PathCoverer, resample_path
 from .radius_map import RadiusMap
 from .robot import Robot
 from .spso import spso
-
-VARIANTS = ("u/s", "c/s", "u/m", "c/m")
+from .variants import VARIANTS
 
 
 @dataclass(frozen=True)
@@ -48,7 +48,11 @@ class PlannerSettings:
         the resampled path, and with it the path cover's memory and time, whatever the pose count.
     spacing : resampling spacing of the path, m; None for the map's δ.
     block_growth : how the early-terminating fitness walks the points (see PathObjective): blocks of
-        1, g, g², ... points (default 4), or None for the worst point and then all others.
+        1, g, g², ... points (default 4), or None for the worst point and then all others. Only the
+        numpy reference reads it: the compiled kernels walk one point at a time, as the paper does.
+    compiled : run the compiled kernels (core/kernels.py, numba) when numba is available; they give
+        the same q_r, FEs and iterations as the numpy reference with ``block_growth=1``. False, or
+        numba missing (one warning), runs the numpy reference.
     """
 
     variant: str = "c/m"
@@ -65,11 +69,12 @@ class PlannerSettings:
     max_path_length: float = 100.0
     spacing: float | None = None
     block_growth: int | None = 4
+    compiled: bool = True
 
     def __post_init__(self):
         problems = []
         if self.variant not in VARIANTS:
-            problems.append(f"variant must be one of {VARIANTS}, got {self.variant!r}")
+            problems.append(f"variant must be one of {tuple(VARIANTS)}, got {self.variant!r}")
         if int(self.swarm_size) != self.swarm_size or self.swarm_size < 2:
             problems.append(f"swarm_size must be an integer >= 2, got {self.swarm_size!r}")
         if int(self.max_evaluations) != self.max_evaluations or self.max_evaluations < 1:
@@ -109,7 +114,6 @@ class Plan:
     theta : (M, 3) active joint angles along X_D at ``lambdas``, rad.
     variant : the variant used.       success : the plan is safe to execute.
     message : why not, or a summary.
-    covered_by : (M,) index of the optimization point that covers each trajectory point.
     optimization_radii : (K,) disc radius ρ of each optimization point, m (0 for trajectory points).
     """
 
@@ -126,7 +130,6 @@ class Plan:
     variant: str
     success: bool
     message: str
-    covered_by: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64), repr=False)
     optimization_radii: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
 
 
@@ -213,6 +216,20 @@ class RedundancyPlanner:
                           f"x in [{x0}, {x1}], y in [{y0}, {y1}] m")
         return p, ""
 
+    def plan_motion(self, poses, start, motion=None):
+        """Plan ``poses`` (N, 3) and the motion to execute it from ``start``, checked as executed.
+
+        ``start`` is a :class:`~prrr_planner.core.motion.RobotState` (where the robot is when the
+        motion begins), ``motion`` a :class:`~prrr_planner.core.motion.MotionSettings`; returns a
+        :class:`~prrr_planner.core.motion.Motion`. Never raises on a bad path.
+        """
+        from .motion import MotionSettings, plan_motion
+        return plan_motion(self, poses, start, MotionSettings() if motion is None else motion)
+
+    def resample(self, poses) -> np.ndarray:
+        """The trajectory points X_D (M, 3) of a path (N, 3): yaw unwrapped, steps ≤ δ in (x, y, L·φ)."""
+        return resample_path(poses, self.settings.spacing or self.map.delta, self.robot.config.characteristic_length)
+
     def plan(self, poses) -> Plan:
         """Plan q_r for a path of poses (N, 3) = (x [m], y [m], φ [rad]); never raises on bad input."""
         start = time.perf_counter()
@@ -220,19 +237,24 @@ class RedundancyPlanner:
         p, reason = self.validate(poses)
         if p is None:
             return self._refuse(reason, start)
-        X = resample_path(p, s.spacing or self.map.delta)
-        if s.variant.endswith("/m"):
+        X = self.resample(p)
+        variant = VARIANTS[s.variant]
+        if variant.reduced_points:
             cover = self.coverer.cover(X)
-            points, covered_by = cover.optimization_points, cover.covered_by
+            points = cover.optimization_points
             radii = np.where(cover.from_map, self.coverer.radius_at(points[:, :2]), 0.0)
         else:
-            points, covered_by, radii = X, np.arange(len(X)), np.zeros(len(X))
-        objective = PathObjective(self.robot, points, early=s.variant.startswith("c/"), block_growth=s.block_growth)
+            points, radii = X, np.zeros(len(X))
         budget = None if s.time_budget is None else max(s.time_budget - (time.perf_counter() - start), 1e-4)
-        result = spso(objective, self.robot.stroke_bounds(), swarm_size=s.swarm_size,
-                      max_evaluations=s.max_evaluations, time_budget=budget, stagnation=s.stagnation,
-                      stagnation_tol=s.stagnation_tol, target=None if s.target is None else -s.target,
-                      bounded=objective.bounded, rng=np.random.default_rng(s.seed))
+        stops = {"swarm_size": s.swarm_size, "max_evaluations": s.max_evaluations, "time_budget": budget,
+                 "stagnation": s.stagnation, "stagnation_tol": s.stagnation_tol,
+                 "target": None if s.target is None else -s.target, "rng": np.random.default_rng(s.seed)}
+        if kernels.use_compiled(s.compiled):
+            result = kernels.optimize_path(self.robot, points, early=variant.early_termination, **stops)
+        else:
+            objective = PathObjective(self.robot, points, early=variant.early_termination,
+                                      block_growth=s.block_growth)
+            result = spso(objective, self.robot.stroke_bounds(), bounded=objective.bounded, **stops)
         q = result.x
         lam = self.robot.lambdas_from_q(q)
         reduced = -result.value
@@ -254,4 +276,4 @@ class RedundancyPlanner:
         message = (f"F = {full:.4f} over {len(X)} trajectory points ({len(points)} optimization points), "
                    f"{result.evaluations} FEs, {result.iterations} iterations: {result.message}")
         return Plan(**common, elapsed_s=time.perf_counter() - start, variant=s.variant, success=True,
-                    message=message, covered_by=covered_by, optimization_radii=radii)
+                    message=message, optimization_radii=radii)

@@ -203,9 +203,9 @@ class Robot:
         """0-based chain indices of the r free prismatic actuators, in q_r order."""
         return self.config.free_actuators
 
-    def stroke_bounds(self, r: int | None = None) -> np.ndarray:
+    def stroke_bounds(self) -> np.ndarray:
         """Search box of q_r, shape (r, 2): rows (min, max) in m, scipy ``bounds`` layout."""
-        free = self.free_actuators if r is None else self.config.with_redundancy(r).free_actuators
+        free = self.free_actuators
         return np.stack([self.config.stroke_min[list(free)],
                          self.config.stroke_max[list(free)]], axis=-1).reshape(len(free), 2)
 
@@ -318,8 +318,12 @@ class Robot:
         A[bad], B[bad] = np.nan, np.nan
         return Jacobians(A, B)
 
-    def dexterity_from_state(self, st: ChainState) -> np.ndarray:
-        """1/κ(J_h) for a :class:`ChainState`, 0 where infeasible or singular; shape (...).
+    def dexterity_and_det_from_state(self, st: ChainState) -> tuple[np.ndarray, np.ndarray]:
+        """(1/κ(J_h), det M) for a :class:`ChainState`, each shape (...); f = 0 where infeasible or singular.
+
+        det M = (b₀b₁b₂)² det A / L has the sign of det A wherever no chain is at a type-one
+        singularity (b_i ≠ 0), and is 0 where one is (f is 0 there too): its sign tells on which side
+        of the type-two singularities det A = 0 a configuration lies.
 
         κ(J_h) = κ(J_h⁻¹) with J_h⁻¹ = B⁻¹ A D⁻¹, D = diag(1, 1, L), and κ is scale
         free, so M = diag(β) A D⁻¹ with β_i = Π_{k≠i} b_k (= b₀b₁b₂ J_h⁻¹) has the same condition
@@ -341,7 +345,14 @@ class Robot:
         z = r0n * r1m - r1n * r0m
         c1 = (x * x + y * y + z * z).sum(axis=0)
         det = r0[0] * x[0] + r1[0] * y[0] + r2[0] * z[0]
-        return _inverse_condition_number(c2, c1, det * det, st.feasible)
+        return _inverse_condition_number(c2, c1, det * det, st.feasible), det
+
+    def dexterity_from_state(self, st: ChainState) -> np.ndarray:
+        """1/κ(J_h) for a :class:`ChainState`, 0 where infeasible or singular; shape (...).
+
+        See :meth:`dexterity_and_det_from_state`, which also returns det(M).
+        """
+        return self.dexterity_and_det_from_state(st)[0]
 
     def dexterity(self, poses, lambdas) -> np.ndarray:
         """Dexterity f = 1/κ₂(J_h) ∈ [0, 1], shape (N,); 0 where infeasible or singular."""
@@ -360,20 +371,41 @@ class Robot:
         st = self.state(poses, lambdas)
         return np.where(st.feasible, 0.0, np.maximum(self._violation(st), _MIN_PENALTY))
 
-    def objective_from_state(self, st: ChainState) -> np.ndarray:
+    def objective_from_state(self, st: ChainState, side: float = 0.0) -> np.ndarray:
         """Criterion the optimizer maximises: f where feasible, minus the violation [m] elsewhere.
 
         The graded penalty leads an optimizer back to feasibility; it is always < 0, so any
         feasible setting beats any infeasible one.
+
+        ``side`` = +1 or -1 accepts only configurations with that sign of det A (det M, see
+        :meth:`dexterity_and_det_from_state`): the robot's side of the type-two singularities. A
+        feasible configuration on the other side (or on a singularity, det M = 0) scores
+        -(f + 1e-12) < 0, graded towards the singularity that separates it from the accepted side.
+        ``side`` = 0 accepts both (the unconstrained criterion, bitwise as before).
         """
-        f = self.dexterity_from_state(st)
+        f, det = self.dexterity_and_det_from_state(st)
+        if side != 0.0:
+            wrong = st.feasible & ~(det * side > 0.0)
+            if wrong.any():
+                f = np.where(wrong, -(f + _MIN_PENALTY), f)
         if st.feasible.all():
             return f
         return np.where(st.feasible, f, -np.maximum(self._violation(st), _MIN_PENALTY))
 
-    def objective(self, poses, lambdas) -> np.ndarray:
+    def objective(self, poses, lambdas, side: float = 0.0) -> np.ndarray:
         """:meth:`objective_from_state` for poses ``(N, 3)`` and λ ``(N, 3)`` or ``(3,)``."""
-        return self.objective_from_state(self.state(poses, lambdas))
+        return self.objective_from_state(self.state(poses, lambdas), side)
+
+    def singularity_side(self, poses, lambdas) -> np.ndarray:
+        """Sign of det A (+1, -1; 0 if infeasible or singular) for poses ``(N, 3)`` and λ; shape (N,).
+
+        The sign the criterion compares (det M, see :meth:`dexterity_and_det_from_state`): a path
+        planned with ``side`` = this sign at the robot's state lies in the robot's singularity-free
+        region, and only such a path can be reached without crossing det A = 0.
+        """
+        st = self.state(poses, lambdas)
+        f, det = self.dexterity_and_det_from_state(st)
+        return np.where(st.feasible & (f > 0), np.sign(det), 0.0)
 
     def forward_kinematics(self, theta, lambdas, initial_pose, *, tol: float = 1e-12,
                            max_iterations: int = 50) -> FKSolution:
@@ -442,30 +474,44 @@ class Robot:
         cfg = self.config
         gx = cfg.base_joints[:, 0] + lam * cfg.rail_directions[:, 0]
         gy = cfg.base_joints[:, 1] + lam * cfg.rail_directions[:, 1]
-        mx, my = gx + cfg.link1 * np.cos(th), gy + cfg.link1 * np.sin(th)
+        mx, my = gx + cfg.link1 * np.cos(th), gy + cfg.link1 * np.sin(th)       # (N, 3), chain last
         l2sq = cfg.link2 ** 2
+        px, py = cfg.platform_joints[:, 0], cfg.platform_joints[:, 1]
+        tol = tol * 2.0 * cfg.link2.max()                  # |d² - l²| ≈ 2 l |d - l|
         active = np.arange(len(x))
         residual = np.full(len(x), np.inf)
         converged = np.zeros(len(x), dtype=bool)
         for _ in range(max_iterations + 1):
-            pj = self.platform_joints(x[active])
-            ex, ey = pj.px.T - mx[active], pj.py.T - my[active]               # (n, 3)
-            res = ex * ex + ey * ey - l2sq
-            worst = np.abs(res).max(axis=1)
+            xa = x[active]
+            c, s = np.cos(xa[:, 2:3]), np.sin(xa[:, 2:3])
+            rpx, rpy = px * c - py * s, px * s + py * c
+            ex, ey = xa[:, 0:1] + rpx - mx[active], xa[:, 1:2] + rpy - my[active]
+            res = 0.5 * (ex * ex + ey * ey - l2sq)         # its Jacobian is A (rows e_i, (R p_i) × e_i)
+            worst = 2.0 * np.abs(res).max(axis=1)
             residual[active] = worst
-            done = worst < tol * (2.0 * cfg.link2.max())      # |d² - l²| ≈ 2 l |d - l|
+            done = worst < tol
             converged[active[done]] = True
             keep = ~done & np.isfinite(worst)
             if not keep.any():
                 break
-            active, ex, ey, res = active[keep], ex[keep], ey[keep], res[keep]
-            jac = 2.0 * np.stack([ex, ey, pj.rpx.T[keep] * ey - pj.rpy.T[keep] * ex], axis=-1)
-            det = np.linalg.det(jac)
+            active = active[keep]
+            a0, a1 = ex[keep], ey[keep]
+            a2 = rpx[keep] * a1 - rpy[keep] * a0
+            r = res[keep]
+            # x -= A⁻¹ r with the adjugate: columns of A⁻¹ are cross products of A's rows over det A.
+            c0 = a1[:, 1] * a2[:, 2] - a2[:, 1] * a1[:, 2], a2[:, 1] * a0[:, 2] - a0[:, 1] * a2[:, 2], \
+                a0[:, 1] * a1[:, 2] - a1[:, 1] * a0[:, 2]
+            c1 = a1[:, 2] * a2[:, 0] - a2[:, 2] * a1[:, 0], a2[:, 2] * a0[:, 0] - a0[:, 2] * a2[:, 0], \
+                a0[:, 2] * a1[:, 0] - a1[:, 2] * a0[:, 0]
+            c2 = a1[:, 0] * a2[:, 1] - a2[:, 0] * a1[:, 1], a2[:, 0] * a0[:, 1] - a0[:, 0] * a2[:, 1], \
+                a0[:, 0] * a1[:, 1] - a1[:, 0] * a0[:, 1]
+            det = a0[:, 0] * c0[0] + a1[:, 0] * c0[1] + a2[:, 0] * c0[2]
             ok = np.abs(det) > 1e-300
-            step = np.zeros_like(res)
-            if ok.any():
-                step[ok] = np.linalg.solve(jac[ok], res[ok][..., None])[..., 0]
-            x[active] -= step
+            inv = 1.0 / np.where(ok, det, 1.0)
+            step = np.column_stack([(c0[0] * r[:, 0] + c1[0] * r[:, 1] + c2[0] * r[:, 2]),
+                                    (c0[1] * r[:, 0] + c1[1] * r[:, 1] + c2[1] * r[:, 2]),
+                                    (c0[2] * r[:, 0] + c1[2] * r[:, 1] + c2[2] * r[:, 2])]) * inv[:, None]
+            x[active[ok]] -= step[ok]
             active = active[ok]
         return FKBatch(x, converged, residual)
 

@@ -36,6 +36,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
+from prrr_planner.core import jit, kernels
 from prrr_planner.core.map_file import load_map
 from prrr_planner.core.motion import MotionSettings, RobotState, motion_for_plan
 from prrr_planner.core.planner import Plan, PlannerSettings, RedundancyPlanner
@@ -175,11 +176,24 @@ class PlannerNode(Node):
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self.create_timer(1.0, self._diagnose)
+        self._warm_up(values)
         self.get_logger().info(f"ready: r = {self.robot.redundancy}, map {self._map_path}, variant "
                                f"{self.planner.settings.variant}; paths on {self.sub_path.topic_name}, trajectories "
                                f"to {self.pub_trajectory.topic_name}, robot state from {self.sub_joints.topic_name}")
 
     # -- configuration ----------------------------------------------------------------------------
+    def _warm_up(self, values: dict) -> None:
+        """Compile (or load from the cache) the kernels and run one plan, so the first path is as fast as the rest."""
+        if kernels.available():
+            where = jit.CACHE_DIR or "no cache: every start compiles"
+            self.get_logger().info(f"compiling kernels, first start only (cache: {where})")
+            seconds = kernels.warm_up()
+            self.get_logger().info(f"kernels ready in {seconds:.1f} s")
+        home = self.robot.config.home_pose
+        start = RobotState(home, np.r_[np.zeros(3), self.robot.inverse_kinematics(home[None], np.zeros(3)).theta[0]])
+        path = home + np.array([[0.0, 0.0, 0.0], [0.01, 0.0, 0.0], [0.01, 0.01, 0.0]])
+        motion_for_plan(self.planner, self.planner.plan(path), start, motion_settings(values))
+
     @staticmethod
     def _load(values: dict) -> tuple[Robot, object, str]:
         robot_yaml = values["robot_config"] or str(default_robot_yaml())

@@ -1,4 +1,4 @@
-"""prrr-bench: Table II of the paper (DESIGN.md §7) on this machine, with two peer optimizers.
+"""bench: Table II of the paper on this machine, with two peer optimizers (results: docs/benchmark.md).
 
 Protocol: circular paths of radius 0.175 m placed at random where the problem is feasible, δ = 5 mm;
 each problem is first solved with long runs to get its best value F* (F*_X over all trajectory
@@ -21,7 +21,6 @@ import numpy as np
 
 from prrr_planner.core.fitness import PathObjective
 from prrr_planner.core.map_file import load_map
-from prrr_planner.core.path_cover import resample_path
 from prrr_planner.core.paths import circle
 from prrr_planner.core.planner import VARIANTS, PlannerSettings, RedundancyPlanner
 from prrr_planner.core.robot import Robot
@@ -75,7 +74,7 @@ def make_problems(planner: RedundancyPlanner, n: int, seed: int, long_iterations
         if tries > 200 * n:
             raise RuntimeError(f"found only {len(problems)} feasible problems in {tries} tries")
         centre = (rng.uniform(x0 + RADIUS, x1 - RADIUS), rng.uniform(y0 + RADIUS, y1 - RADIUS))
-        X = resample_path(circle(centre, RADIUS, 220), planner.map.delta)
+        X = planner.resample(circle(centre, RADIUS, 220))
         if robot.objective(X, robot.lambdas_from_q(robot.stroke_bounds().mean(axis=1))).min() < -0.2:
             continue                  # far out of reach even at mid-stroke: skip the long runs
         seeds = [int(s) for s in rng.integers(0, 2**31, 3)]
@@ -91,7 +90,7 @@ def make_problems(planner: RedundancyPlanner, n: int, seed: int, long_iterations
 
 
 def run_variant(planner: RedundancyPlanner, problem: Problem, variant: str, seed: int, tol: float) -> dict:
-    target = (problem.f_star_s if variant.endswith("/s") else problem.f_star_m) - tol
+    target = (problem.f_star_m if VARIANTS[variant].reduced_points else problem.f_star_s) - tol
     p = planner.with_settings(variant=variant, seed=seed, target=target, time_budget=None,
                               stagnation=None, max_evaluations=BUDGET)
     plan = p.plan(problem.trajectory)
@@ -203,7 +202,7 @@ def figures(rows: list[dict], problems_by_r: dict, out: Path) -> list[Path]:
     try:
         import matplotlib
     except ImportError:
-        print("prrr-bench: matplotlib missing, no figures (pip install matplotlib)", file=sys.stderr)
+        print("bench: matplotlib missing, no figures (pip install matplotlib)", file=sys.stderr)
         return []
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -241,7 +240,7 @@ def figures(rows: list[dict], problems_by_r: dict, out: Path) -> list[Path]:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="prrr-bench", description=__doc__,
+    ap = argparse.ArgumentParser(prog="bench", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--robot", default=str(default_robot_yaml()))
     ap.add_argument("--redundancy", type=int, nargs="+", default=[1, 2, 3])
@@ -252,6 +251,9 @@ def main(argv=None) -> int:
     ap.add_argument("--peer-runs", type=int, default=5, help="runs per problem for each peer (5)")
     ap.add_argument("--no-peers", action="store_true")
     ap.add_argument("--seed", type=int, default=2013)
+    ap.add_argument("--numpy", action="store_true", help="plan with the numpy reference instead of the compiled "
+                                                         "kernels (same FEs with --block-growth 1)")
+    ap.add_argument("--block-growth", type=int, default=4, help="numpy reference only: points per block (4)")
     ap.add_argument("--out-dir", default="results/bench")
     args = ap.parse_args(argv)
     out = Path(args.out_dir)
@@ -261,7 +263,8 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     for r in args.redundancy:
         robot = base.with_redundancy(r)
-        planner = RedundancyPlanner(robot, load_map(default_map(r), robot), PlannerSettings())
+        planner = RedundancyPlanner(robot, load_map(default_map(r), robot),
+                                    PlannerSettings(compiled=not args.numpy, block_growth=args.block_growth))
         print(f"r = {r}: making {args.problems} problems (long runs for F*)", flush=True)
         problems = make_problems(planner, args.problems, args.seed + r, args.long_iterations)
         problems_by_r[r] = (robot, problems)

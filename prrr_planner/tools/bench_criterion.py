@@ -38,34 +38,55 @@ def main(argv=None) -> int:
     print(f"median {median * 1e3:.1f} ms -> {n / median:,.0f} evaluations/s; "
           f"best {best * 1e3:.1f} ms -> {n / best:,.0f} evaluations/s")
     print("target >= 1,000,000 evaluations/s (paper's Matlab: ~6,700/s)")
+    bench_compiled(robot, poses[:1000], lambdas[:200], args.repeats)
     bench_cover(args.repeats)
     return 0
 
 
+def bench_compiled(robot: Robot, points: np.ndarray, lambdas: np.ndarray, repeats: int) -> None:
+    """The compiled criterion (core/kernels.py), one (point, λ) pair at a time as the fitness calls it."""
+    from prrr_planner.core import kernels
+
+    if not kernels.available():
+        print("compiled criterion: numba missing")
+        return
+    kernels.warm_up()
+    objective = kernels.CompiledObjective(robot.with_redundancy(3), points)
+    q = lambdas[:, list(robot.with_redundancy(3).free_actuators)]
+    objective.criterion(q)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        objective.criterion(q)
+        times.append(time.perf_counter() - t0)
+    n = len(points) * len(q)
+    print(f"compiled criterion, {n:,} pairs: median {np.median(times) / n * 1e9:.0f} ns per evaluation, "
+          f"best {min(times) / n * 1e9:.0f} ns")
+
+
 def bench_cover(repeats: int) -> None:
     """Resampling and path cover of a 220-point circle (r = 0.175 m) with each shipped map."""
-    from prrr_planner.core.map_file import load_map
-    from prrr_planner.core.path_cover import PathCoverer, resample_path
     from prrr_planner.core.paths import circle
-    from prrr_planner.resources import default_map
+    from prrr_planner.core.planner import RedundancyPlanner
+    from prrr_planner.resources import default_map, default_robot_yaml
 
     for r in (1, 2, 3):
-        m = load_map(default_map(r))
-        coverer = PathCoverer(m)
+        planner = RedundancyPlanner.from_files(default_robot_yaml(), default_map(r))
+        coverer = planner.coverer
         path = circle((0.6, 0.45), 0.175, 220)
-        X = resample_path(path, m.delta)
+        X = planner.resample(path)
         coverer.cover(X)
         t_res, t_cov = [], []
         for _ in range(10 * repeats):
             t0 = time.perf_counter()
-            X = resample_path(path, m.delta)
+            X = planner.resample(path)
             t1 = time.perf_counter()
             cov = coverer.cover(X)
             t_cov.append(time.perf_counter() - t1)
             t_res.append(t1 - t0)
         print(f"path cover, r = {r}: {len(X)} trajectory points -> {len(cov.optimization_points)} optimization "
               f"points; resampling {np.median(t_res) * 1e3:.3f} ms, cover {np.median(t_cov) * 1e3:.3f} ms (median)")
-    print("target: cover <= 1 ms for a 220-point path")
+    print("target: cover <= 1 ms for a 220-point path (issue 10: <= 0.2 ms)")
 
 
 if __name__ == "__main__":

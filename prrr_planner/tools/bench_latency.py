@@ -1,4 +1,4 @@
-"""prrr-bench-latency: path published -> trajectory received, over DDS, for circles at random feasible places.
+"""bench_latency: path published -> trajectory received, over DDS, for circles at random feasible places.
 
 Starts the planner (r = 3, its default parameters unless given) and the controller as processes, then
 publishes ``--paths`` circles one after another (each after the previous trajectory arrived) and
@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from prrr_planner.core.map_file import load_map
-from prrr_planner.core.path_cover import PathCoverer, resample_path
+from prrr_planner.core.path_cover import PathCoverer
 from prrr_planner.core.paths import circle
 from prrr_planner.resources import default_map
 
@@ -31,7 +31,7 @@ def feasible_circles(n: int, radius: float, rng: np.random.Generator) -> list[np
     while len(out) < n:
         c = (rng.uniform(radius, 1.2 - radius), rng.uniform(radius, 1.1 - radius))
         path = circle(c, radius, 220)
-        if coverer.in_domain(resample_path(path, m.delta)[:, :2]).all():
+        if coverer.in_domain(path[:, :2]).all():           # constant yaw: the vertices decide
             out.append(path)
     return out
 
@@ -43,30 +43,24 @@ def percentiles(values) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="prrr-bench-latency", description=__doc__)
+    ap = argparse.ArgumentParser(prog="bench_latency", description=__doc__)
     ap.add_argument("--paths", type=int, default=200)
     ap.add_argument("--radius", type=float, default=0.175, help="circle radius, m (0.175, as in Table II)")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--no-controller", action="store_true", help="run the planner alone")
     ap.add_argument("--param", action="append", default=[], metavar="NAME:=VALUE", help="planner parameter")
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
     args = ap.parse_args(argv)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     domain = int(os.environ.get("ROS_DOMAIN_ID") or np.random.default_rng().integers(5, 95))
     os.environ["ROS_DOMAIN_ID"] = str(domain)
-    from prrr_planner.nodes.client import PlannerClient, start_node, stop
+    from prrr_planner.nodes.client import running_nodes
     paths = feasible_circles(args.paths, args.radius, np.random.default_rng(args.seed))
     logdir = Path(tempfile.mkdtemp(prefix="prrr_latency_"))
     ros_args = [a for p in args.param for a in ("-p", p)]
-    with open(logdir / "planner.log", "w") as pl, open(logdir / "controller.log", "w") as cl:
-        procs = [start_node("planner_node", *ros_args, domain_id=domain, log=pl)]
-        if not args.no_controller:
-            procs.append(start_node("controller_node", domain_id=domain, log=cl))
-        client = PlannerClient()
-        try:
-            if not client.wait_for_nodes(controller=not args.no_controller, timeout=30.0):
-                print(f"nodes did not come up (logs in {logdir})", file=sys.stderr)
-                return 1
+    nodes = {"planner": ("planner_node", ros_args), "controller": ("controller_node", [])}
+    try:
+        with running_nodes(nodes, domain_id=domain, log_dir=logdir) as run:
+            client = run.client
             latency, planning, handling, failures = [], [], [], 0
             for path in paths:
                 n = len(client.inbox["trajectory"].messages)
@@ -82,16 +76,15 @@ def main(argv=None) -> int:
                 latency.append((client.inbox["trajectory"].times[n] - t0) * 1e3)
                 planning.append(float(out["planning_time_ms"]))
                 handling.append(float(out["handling_time_ms"]))
-        finally:
-            client.close()
-            for p in procs:
-                stop(p)
+    except RuntimeError as exc:
+        print(f"{exc} (logs in {logdir})", file=sys.stderr)
+        return 1
     print(f"{len(latency)} of {len(paths)} paths planned ({failures} failed), circles r = {args.radius} m, "
-          f"controller {'off' if args.no_controller else 'on'}, planner params {args.param or 'defaults'}")
+          f"controller running, planner params {args.param or 'defaults'}")
     print(f"end-to-end latency (path published -> trajectory received): {percentiles(latency)}")
     print(f"node's planning time (optimizer, incl. resampling and cover): {percentiles(planning)}")
-    print(f"node's handling time (message in -> trajectory published):   {percentiles(handling)}")
-    print("targets: p50 <= 10 ms, p99 <= 30 ms")
+    print(f"node's handling time (message in -> outcome, incl. the controller's answer): {percentiles(handling)}")
+    print("targets: p50 <= 5 ms, p99 <= 15 ms")
     if args.json:
         Path(args.json).write_text(json.dumps({"latency_ms": latency, "planning_ms": planning,
                                                "handling_ms": handling, "failures": failures}))

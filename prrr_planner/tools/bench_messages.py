@@ -1,4 +1,4 @@
-"""prrr-bench-messages: the nodes' message edges, numpy over CDR bytes against rclpy's message objects.
+"""bench-messages: the nodes' message edges, numpy over CDR bytes against rclpy's message objects.
 
 For each edge, the median wall time per message of both ways, measured interleaved in one run (no DDS):
 
@@ -99,7 +99,7 @@ def cases(poses: int, points: int):
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="prrr-bench-messages", description=__doc__,
+    ap = argparse.ArgumentParser(prog="bench-messages", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--poses", type=int, default=221, help="poses of the Path (221)")
     ap.add_argument("--points", type=int, default=300, help="points of the JointTrajectory (300)")

@@ -1,4 +1,4 @@
-"""prrr-build-map: build a radius map (Alg. 1) and workspace cover (Alg. 2) and save it as .npz."""
+"""build_map: build a radius map (Alg. 1) and workspace cover (Alg. 2) and save it as .npz."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from prrr_planner.resources import default_map, default_robot_yaml
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="prrr-build-map", description=__doc__)
+    p = argparse.ArgumentParser(prog="build_map", description=__doc__)
     p.add_argument("--robot", default=str(default_robot_yaml()), help="robot.yaml (default: shipped)")
     p.add_argument("--redundancy", type=int, default=None, help="r, free actuators (default: config)")
     p.add_argument("--epsilon", type=float, default=0.05, help="tolerance on the criterion (0.05)")
@@ -54,7 +54,7 @@ def main(argv=None) -> int:
         settings = RadiusMapSettings(delta=args.delta, epsilon=args.epsilon, samples=args.samples,
                                      seed=args.seed, phi0=args.phi0, max_radius=args.max_radius)
     except ValueError as exc:
-        print(f"prrr-build-map: {exc}", file=sys.stderr)
+        print(f"build_map: {exc}", file=sys.stderr)
         return 2
     out = args.out or str(default_map(robot.redundancy))
     bars: dict[str, tqdm] = {}

@@ -1,4 +1,4 @@
-"""prrr-demo: start the planner and the simulated controller, send a circle and a figure-eight, show results.
+"""demo: start the planner and the simulated controller, send a circle and a figure-eight, show results.
 
 Everything goes over real DDS topics between separate processes, as with ``ros2 run``; the values
 printed are read back from the topics (diagnostics, joint states, end-effector pose).
@@ -19,7 +19,7 @@ from prrr_planner.core.paths import circle, figure_eight
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="prrr-demo", description=__doc__)
+    ap = argparse.ArgumentParser(prog="demo", description=__doc__)
     ap.add_argument("--speed", type=float, default=0.25, help="Cartesian speed along the paths, m/s (0.25)")
     ap.add_argument("--variant", default="c/m", help="planner variant (c/m)")
     ap.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: random 5..94)")
@@ -29,32 +29,28 @@ def main(argv=None) -> int:
                                                                     np.random.default_rng().integers(5, 95))
     os.environ["ROS_DOMAIN_ID"] = str(domain)
     try:
-        from prrr_planner.nodes.client import PlannerClient, start_node, stop
+        from prrr_planner.nodes.client import running_nodes
     except ImportError as exc:
-        print(f"prrr-demo needs ROS 2 Jazzy (rclpy): {exc}. Run scripts/setup.sh first.", file=sys.stderr)
+        print(f"demo needs ROS 2 Jazzy (rclpy): {exc}. Run scripts/setup.sh first.", file=sys.stderr)
         return 2
     logdir = Path(tempfile.mkdtemp(prefix="prrr_demo_"))
-    print(f"starting prrr_planner and prrr_controller (ROS_DOMAIN_ID={domain}, logs in {logdir})")
-    with open(logdir / "planner.log", "w") as pl, open(logdir / "controller.log", "w") as cl:
-        procs = [start_node("planner_node", "-p", f"variant:={args.variant}", "-p",
-                            f"cartesian_speed_mps:={args.speed}", "-p", "reconfiguration_speed_mps:=0.2",
-                            domain_id=domain, log=pl),
-                 start_node("controller_node", domain_id=domain, log=cl)]
-        client = PlannerClient()
-        try:
-            if not client.wait_for_nodes(timeout=30.0):
-                print("the nodes did not come up; see the logs", file=sys.stderr)
-                return 1
+    print(f"starting prrr_planner and prrr_controller (ROS_DOMAIN_ID={domain}, logs in {logdir}); the first "
+          "start compiles the planner's kernels (cached afterwards)")
+    planner_args = ["-p", f"variant:={args.variant}", "-p", f"cartesian_speed_mps:={args.speed}",
+                    "-p", "reconfiguration_speed_mps:=0.2"]
+    try:
+        with running_nodes({"planner": ("planner_node", planner_args), "controller": ("controller_node", [])},
+                           domain_id=domain, log_dir=logdir) as run:
+            turning = circle((0.6, 0.45), 0.1, 200)
+            turning[:, 2] = 0.4 * np.sin(np.linspace(0.0, 2.0 * np.pi, len(turning)))
             paths = {"circle r = 0.15 m around (0.60, 0.45)": circle((0.6, 0.45), 0.15, 200),
-                     "figure-eight 0.2 m wide around (0.60, 0.50)": figure_eight((0.6, 0.5), 0.1, 200)}
-            failures = 0
-            for name, path in paths.items():
-                failures += not run_one(client, name, path)
+                     "figure-eight 0.2 m wide around (0.60, 0.50)": figure_eight((0.6, 0.5), 0.1, 200),
+                     "circle r = 0.10 m turning the platform by up to ±0.4 rad": turning}
+            failures = sum(not run_one(run.client, name, path) for name, path in paths.items())
             return 1 if failures else 0
-        finally:
-            client.close()
-            for p in procs:
-                stop(p)
+    except RuntimeError as exc:
+        print(f"{exc}\n(logs in {logdir})", file=sys.stderr)
+        return 1
 
 
 def run_one(client, name: str, path: np.ndarray) -> bool:
@@ -84,9 +80,10 @@ def run_one(client, name: str, path: np.ndarray) -> bool:
         return False
     end = np.array(done["pose"].split(), dtype=float)
     error = float(np.hypot(*(end[:2] - path[-1, :2])))
-    print(f"   controller done: final pose ({end[0]:.6f}, {end[1]:.6f}, {end[2]:.6f}), final tracking error "
-          f"{error:.2e} m, max tracking error along the way {done['max_tracking_error_m']} m, "
-          f"lowest dexterity met {done['min_dexterity']}")
+    turn = float(abs(np.angle(np.exp(1j * (end[2] - path[-1, 2])))))
+    print(f"   controller done: final pose ({end[0]:.6f}, {end[1]:.6f}, {end[2]:.6f}), off the path's last pose by "
+          f"{error:.2e} m and {turn:.2e} rad; max tracking error along the way {done['max_tracking_error_m']} m "
+          f"(x, y, L·phi); lowest dexterity met {done['min_dexterity']}")
     return True
 
 

@@ -1,4 +1,4 @@
-"""prrr-plot-map: PNG figures of a map file, the radius map (paper Fig. 4) and its cover (Fig. 5)."""
+"""plot_map: PNG figures of a map file, the radius map (paper Fig. 4) and its cover (Fig. 5)."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ def _pyplot():
     try:
         import matplotlib
     except ImportError:
-        raise SystemExit("prrr-plot-map needs matplotlib: pip install matplotlib") from None
+        raise SystemExit("plot_map needs matplotlib: pip install matplotlib") from None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     return plt
@@ -57,7 +57,7 @@ def plot_cover(m, out: Path) -> Path:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="prrr-plot-map", description=__doc__)
+    p = argparse.ArgumentParser(prog="plot_map", description=__doc__)
     p.add_argument("map", nargs="?", default=None, help="map .npz (default: shipped r = 3 map)")
     p.add_argument("--out-dir", default="docs", help="directory for the PNGs (docs)")
     args = p.parse_args(argv)
@@ -65,7 +65,7 @@ def main(argv=None) -> int:
     try:
         m = load_map(path)
     except ValueError as exc:
-        print(f"prrr-plot-map: {exc}", file=sys.stderr)
+        print(f"plot_map: {exc}", file=sys.stderr)
         return 2
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)

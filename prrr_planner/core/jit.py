@@ -1,0 +1,108 @@
+"""Optional numba for the compiled kernels: the one module that imports it.
+
+Decides, before any kernel is decorated, where numba caches machine code, so that an installed,
+read-only package still compiles only once per user:
+
+1. ``NUMBA_CACHE_DIR`` as the user set it, if set;
+2. else the first writable of ``$ROS_HOME/numba_cache`` and ``$XDG_CACHE_HOME/prrr_planner/numba``
+   (``~/.cache/prrr_planner/numba`` without XDG_CACHE_HOME), exported as ``NUMBA_CACHE_DIR``;
+3. else numba's own locations (next to the sources, then its user-wide directory).
+
+numba raises at decoration time when none of them is writable; :func:`jit` then compiles without a
+cache (every process compiles again, about 9 s on the project machine) and warns once. If numba
+cannot be imported at all, ``jit.numba`` is None and :func:`jit` returns the plain Python function,
+so importing the core never fails; the planner then uses the numpy reference (see
+``kernels.use_compiled``).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import warnings
+from pathlib import Path
+
+
+class KernelWarning(UserWarning):
+    """The compiled kernels are unavailable (numpy fallback) or run without a cache."""
+
+
+def _writable(directory: Path) -> bool:
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=directory):
+            pass
+        return True
+    except OSError:
+        return False
+
+
+def cache_candidates() -> list[Path]:
+    """Per-user cache directories in order of preference (see the module docstring)."""
+    out = []
+    if os.environ.get("ROS_HOME"):
+        out.append(Path(os.environ["ROS_HOME"]) / "numba_cache")
+    if os.environ.get("XDG_CACHE_HOME"):
+        out.append(Path(os.environ["XDG_CACHE_HOME"]) / "prrr_planner" / "numba")
+    try:
+        out.append(Path.home() / ".cache" / "prrr_planner" / "numba")
+    except RuntimeError:                      # no HOME and no passwd entry
+        pass
+    return out
+
+
+def _choose_cache_dir() -> str | None:
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return os.environ["NUMBA_CACHE_DIR"]
+    for directory in cache_candidates():
+        if _writable(directory):
+            os.environ["NUMBA_CACHE_DIR"] = str(directory)
+            return str(directory)
+    return None
+
+
+CACHE_DIR = _choose_cache_dir()               # before numba reads its configuration
+
+try:
+    import numba
+except Exception as exc:                      # not installed, or broken against this numpy
+    numba = None
+    objmode = None
+    IMPORT_ERROR = f"{type(exc).__name__}: {exc}"
+else:
+    IMPORT_ERROR = ""
+    objmode = numba.objmode                   # the kernels read the clock through it (time budget)
+    if CACHE_DIR is not None and numba.config.CACHE_DIR != CACHE_DIR:
+        numba.config.CACHE_DIR = CACHE_DIR    # numba was imported before us and read no directory
+
+_cache_ok = True
+
+
+def caching() -> bool:
+    """Whether the kernels compiled so far are cached on disk."""
+    return numba is not None and _cache_ok
+
+
+def jit(fn=None, *, inline: bool = False):
+    """``numba.njit(cache=True, error_model='numpy')``, without the cache if no location is writable.
+
+    ``error_model='numpy'``: a division by zero gives inf/nan as in the numpy reference, not an
+    exception. No fastmath: the kernels must round exactly as numpy does. ``inline=True`` inlines
+    the function into its callers in numba's IR (small helpers called per FE: a real call would
+    also pay the reference counts of every array argument).
+    """
+    global _cache_ok
+    if fn is None:
+        return lambda f: jit(f, inline=inline)
+    if numba is None:
+        return fn
+    options = {"error_model": "numpy", "inline": "always" if inline else "never"}
+    if _cache_ok:
+        try:
+            return numba.njit(cache=True, **options)(fn)
+        except RuntimeError as exc:           # "cannot cache function ...: no locator available"
+            _cache_ok = False
+            warnings.warn(f"prrr_planner: no writable numba cache directory ({exc}); the kernels are "
+                          "compiled in every process. Set NUMBA_CACHE_DIR or ROS_HOME to a writable "
+                          "directory.", KernelWarning, stacklevel=2)
+    return numba.njit(cache=False, **options)(fn)
