@@ -284,7 +284,7 @@ def test_a_burst_of_1000_paths_gets_1000_outcomes(running):
         return len(seen) == len(keys)
 
     assert client.inbox["diagnostics"].wait_for(counted, 120.0, since=mark) is not None, len(seen)
-    time.sleep(1.0)                             # a duplicate would have arrived by now; the sentinel follows
+    # Outcomes leave the planner in order: once a later path's outcome is in, no duplicate can follow.
     sentinel_stamp = client.publish_path(circle((0.6, 0.45), 0.05, 30))
     assert client.outcome(sentinel_stamp, timeout=30.0)["status"] == "ok"
     counts = {}
@@ -562,3 +562,22 @@ def test_sigterm_stops_a_running_node_with_exit_0(domain_id, tmp_path):
                        log_dir=tmp_path) as run:
         assert run.procs["controller"].poll() is None
     assert run.codes == {"controller": 0}, run.log("controller")
+
+
+def test_yaw_across_pi_executed_by_the_controller(domain_id, tmp_path):
+    """A robot turned by 3 rad follows a path from yaw 3.0 to -3.0: a 0.28 rad turn, ending at -3.0."""
+    import yaml
+    data = yaml.safe_load(ROBOT_YAML.read_text())
+    data["robot"]["home_pose"] = [0.6, 0.45, 3.0]
+    robot_yaml = tmp_path / "robot.yaml"
+    robot_yaml.write_text(yaml.safe_dump(data))
+    config = ["-p", f"robot_config:={robot_yaml}"]
+    nodes = {"planner": ("planner_node", FAST + config), "controller": ("controller_node", config)}
+    path = np.array([[0.6, 0.45, 3.0], [0.62, 0.45, -3.0]])
+    with running_nodes(nodes, domain_id=domain_id, namespace="turned", log_dir=tmp_path) as run:
+        out, done, joints = run_path(run.client, path)
+        poses = [np.array(s.split(), dtype=float) for s in [done["pose"]]]
+        assert_ends_at(run.client, path, joints)
+        # The controller's own pose turned continuously: from 3.0 by +0.283 rad, not by -6 rad.
+        assert poses[0][2] == pytest.approx(2 * np.pi - 3.0, abs=1e-6)
+    assert run.codes == {"planner": 0, "controller": 0}

@@ -105,8 +105,21 @@ def test_epsilon_guarantee_holds_on_the_samples(small):
 
 
 def test_domain_is_feasible_for_every_sample(robot, small):
+    """Domain points reach every sampled setting (checked point by point with the IK); the others miss one."""
     x, y, f, domain, _ = small
-    assert np.all(f[domain] >= 0) and np.all(f[~domain].min(axis=-1) == 0)
+    q = sample_actuators(robot, SMALL.samples, np.random.default_rng(SMALL.seed))
+    lams = robot.lambdas_from_q(q)
+    rng = np.random.default_rng(5)
+    inside, outside = np.argwhere(domain), np.argwhere(~domain)
+    assert len(inside) and len(outside)
+    for (i, j) in inside[rng.choice(len(inside), min(40, len(inside)), replace=False)]:
+        poses = np.tile([x[i], y[j], SMALL.phi0], (len(lams), 1))
+        assert robot.inverse_kinematics(poses, lams).feasible.all()
+        assert np.all(f[i, j] > 0)
+    for (i, j) in outside[rng.choice(len(outside), min(40, len(outside)), replace=False)]:
+        poses = np.tile([x[i], y[j], SMALL.phi0], (len(lams), 1))
+        assert not robot.inverse_kinematics(poses, lams).feasible.all()
+        assert f[i, j].min() == 0
 
 
 def test_cover_covers_every_domain_point_and_lazy_equals_plain(small):
