@@ -19,6 +19,7 @@
     reconfiguration_speed_mps: 0.05
     min_dexterity: 0.05           # plans and reconfigurations below this are refused
     motion_substeps: 4            # samples of the continuous motion checked between waypoints
+    reconfiguration_budget_ms: 50.0   # search for a safe reconfiguration when no straight line is safe
     takeover_lead_ms: 100.0       # a new trajectory takes over this long after it is planned
     max_state_age_s: 0.5          # joint states older than this are never used
     confirm_with_controller: true # ok only once the controller's diagnostics accept the trajectory; false

@@ -142,6 +142,54 @@ def test_criterion_matches_the_reference_within_ulps(robot, rng):
         assert np.max(np.abs(b - a) / np.spacing(np.abs(a))) <= 8
 
 
+def test_signed_criterion_matches_the_reference(robot, rng):
+    """With side = ±1: both sides, the singularities between, infeasible settings; sign and value agree."""
+    for r in (1, 2, 3):
+        rb = robot.with_redundancy(r)
+        (x0, x1), (y0, y1) = rb.config.workspace
+        points = np.column_stack([rng.uniform(x0 - 0.1, x1 + 0.1, 200), rng.uniform(y0 - 0.1, y1 + 0.1, 200),
+                                  rng.uniform(-1.2, 1.2, 200)])
+        box = rb.stroke_bounds()
+        Q = rng.uniform(box[:, 0] - 0.05, box[:, 1] + 0.05, (30, r))
+        free = PathObjective(rb, points).criterion(Q)
+        for side in (1.0, -1.0):
+            a = PathObjective(rb, points, side=side).criterion(Q)
+            b = kernels.CompiledObjective(rb, points, side=side).criterion(Q)
+            np.testing.assert_array_equal(np.sign(b), np.sign(a))
+            assert np.max(np.abs(b - a) / np.spacing(np.abs(a))) <= 8
+            # The accepted side keeps f; the other side scores -(f + 1e-12); infeasible as before.
+            det_sign = np.sign(rb.dexterity_and_det_from_state(rb.state(
+                np.repeat(points[None], len(Q), 0).reshape(-1, 3),
+                np.repeat(rb.lambdas_from_q(Q), len(points), 0)))[1]).reshape(a.shape)
+            right, wrong = (free >= 0) & (det_sign == side), (free >= 0) & (det_sign != side)
+            assert right.any() and wrong.any()
+            np.testing.assert_array_equal(a[right], free[right])
+            np.testing.assert_array_equal(a[wrong], -(free[wrong] + 1e-12))
+            np.testing.assert_array_equal(a[free < 0], free[free < 0])
+    with pytest.raises(ValueError, match="side must be"):
+        kernels.CompiledObjective(robot, points, side=0.5)
+
+
+@pytest.mark.parametrize("early", [False, True])
+def test_signed_optimizer_equals_spso(robot, early):
+    """optimize_path(side=±1) vs spso(PathObjective(side=±1, block_growth=1)): same q_r, FEs, iterations."""
+    rng = np.random.default_rng(70 + early)
+    for r in (1, 2, 3):
+        rb = robot.with_redundancy(r)
+        for side in (1.0, -1.0):
+            points = circle((rng.uniform(0.4, 0.8), rng.uniform(0.3, 0.6)), 0.08, 30, phi=rng.uniform(-1.2, 1.2))
+            seed = int(rng.integers(0, 2**31))
+            for stop in ({"stagnation": 8, "max_evaluations": 50_000}, {"max_evaluations": 777, "swarm_size": 5}):
+                ref = spso.spso(PathObjective(rb, points, early=early, block_growth=1, side=side), rb.stroke_bounds(),
+                                bounded=early, rng=np.random.default_rng(seed), **stop)
+                fast = kernels.optimize_path(rb, points, early=early, side=side, rng=np.random.default_rng(seed),
+                                             **stop)
+                np.testing.assert_array_equal(fast.x, ref.x)
+                assert (fast.evaluations, fast.iterations, fast.message) == \
+                       (ref.evaluations, ref.iterations, ref.message), stop
+                assert fast.value == pytest.approx(ref.value, rel=1e-14, abs=1e-15)
+
+
 BITWISE = textwrap.dedent("""
     import math, numpy as np
     from prrr_planner.core import kernels
@@ -157,17 +205,19 @@ BITWISE = textwrap.dedent("""
         points = np.column_stack([rng.uniform(0.0, 1.2, 300), rng.uniform(0.0, 0.9, 300), rng.uniform(-.6, .6, 300)])
         box = rb.stroke_bounds()
         Q = rng.uniform(box[:, 0] - 0.05, box[:, 1] + 0.05, (40, r))
-        a = PathObjective(rb, points).criterion(Q)
-        b = kernels.CompiledObjective(rb, points).criterion(Q)
-        assert np.array_equal(a.view(np.int64), b.view(np.int64)), r
+        for side in (0.0, 1.0, -1.0):
+            a = PathObjective(rb, points, side=side).criterion(Q)
+            b = kernels.CompiledObjective(rb, points, side=side).criterion(Q)
+            assert np.array_equal(a.view(np.int64), b.view(np.int64)), (r, side)
         from prrr_planner.core.spso import spso
         pts = circle((0.55, 0.45), 0.15, 60)
         for early in (False, True):
-            ref = spso(PathObjective(rb, pts, early=early, block_growth=1), box, bounded=early, stagnation=8,
-                       max_evaluations=50_000, rng=np.random.default_rng(r))
-            fast = kernels.optimize_path(rb, pts, early=early, stagnation=8, max_evaluations=50_000,
-                                         rng=np.random.default_rng(r))
-            assert ref.value == fast.value and np.array_equal(ref.x, fast.x)
+            for side in (0.0, 1.0, -1.0):
+                ref = spso(PathObjective(rb, pts, early=early, block_growth=1, side=side), box, bounded=early,
+                           stagnation=8, max_evaluations=50_000, rng=np.random.default_rng(r))
+                fast = kernels.optimize_path(rb, pts, early=early, stagnation=8, max_evaluations=50_000,
+                                             rng=np.random.default_rng(r), side=side)
+                assert ref.value == fast.value and np.array_equal(ref.x, fast.x)
     print("bitwise")
 """)
 

@@ -294,3 +294,67 @@ def test_with_settings_shares_the_disc_queries(planner):
     assert same.coverer is planner.coverer and same.settings.variant == "u/m"
     turned = planner.with_settings(phi_tolerance=0.01)
     assert turned.coverer is not planner.coverer and turned.coverer.phi_tolerance == 0.01
+
+
+def _home_state(robot):
+    from prrr_planner.core.motion import RobotState
+    pose = np.asarray(robot.config.home_pose, dtype=np.float64)
+    return RobotState(pose, np.r_[np.zeros(3), robot.inverse_kinematics(pose[None], np.zeros(3)).theta[0]])
+
+
+def test_plan_with_start_stays_on_the_robots_side_of_the_singularities(planner):
+    """Rotated circles from home: with start, every path point has the robot's sign of det A (issue 11).
+
+    Without start the optimizer picks the other side for some of them (|yaw| ≳ 0.5); with start a plan on
+    the robot's side is found for each of those.
+    """
+    robot = planner.robot
+    start = _home_state(robot)
+    side = planner.start_side(start)
+    assert side in (1.0, -1.0)
+    rng = np.random.default_rng(5)
+    (x0, x1), (y0, y1) = robot.config.workspace
+    checked, flipped = 0, []
+    while checked < 25:
+        radius, yaw = rng.uniform(0.06, 0.1), rng.uniform(-1.2, 1.2)
+        path = circle((rng.uniform(x0 + radius, x1 - radius), rng.uniform(y0 + radius, y1 - radius)), radius, 60,
+                      phi=yaw)
+        free = planner.plan(path)
+        if not (free.success and free.objective >= 0.1):
+            continue
+        checked += 1
+        signed = planner.plan(path, start)
+        if robot.singularity_side(free.trajectory_points[:1], free.lambdas)[0] != side:
+            flipped.append(yaw)
+            assert signed.success, (yaw, signed.message)
+        if signed.success:
+            sides = robot.singularity_side(signed.trajectory_points, signed.lambdas)
+            assert np.all(sides == side), yaw
+            assert signed.objective > 0 and signed.objective <= free.objective + 0.05
+    assert len(flipped) >= 3 and min(abs(y) for y in flipped) > 0.1
+
+
+def test_plan_without_start_is_unchanged_and_a_singular_start_is_refused(planner):
+    from prrr_planner.core.motion import RobotState
+    path = circle((0.6, 0.45), 0.1, 40, phi=0.3)
+    a, b = planner.plan(path), planner.plan(path, None)
+    np.testing.assert_array_equal(a.q_r, b.q_r)
+    assert a.objective == b.objective and a.evaluations == b.evaluations
+    # The home pose with λ₁ beyond its stroke: no side to plan on.
+    bad = RobotState(np.asarray(planner.robot.config.home_pose), np.r_[0.6, 0.0, 0.0, 0.0, 0.0, 0.0])
+    plan = planner.plan(path, bad)
+    assert not plan.success and "on no side of the type-two singularities" in plan.message
+
+
+def test_signed_numpy_planner_equals_the_compiled_one(planner):
+    """plan(poses, start) with the numpy reference (block_growth=1) and the compiled kernels: same q_r."""
+    from prrr_planner.core import kernels
+    if not kernels.available():
+        pytest.skip("numba is not installed")
+    start = _home_state(planner.robot)
+    path = circle((0.764, 0.291), 0.062, 60, phi=1.198)      # the free optimum is on the other side
+    ref = planner.with_settings(compiled=False, block_growth=1).plan(path, start)
+    fast = planner.with_settings(compiled=True).plan(path, start)
+    assert ref.success and fast.success
+    np.testing.assert_array_equal(fast.q_r, ref.q_r)
+    assert (fast.evaluations, fast.iterations) == (ref.evaluations, ref.iterations)

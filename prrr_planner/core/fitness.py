@@ -39,6 +39,9 @@ class PathObjective:
         worst point and then all others at once. The default 4 keeps 96 % of the FE savings of g = 2
         with the wall time of the unchanged fitness (r = 3: 14.2k FEs in 9.0 ms against 13.7k in
         10.8 ms for g = 2 and 22.0k in 9.0 ms unchanged, 10 circles x 8 runs).
+    side : accept only configurations with this sign of det A (+1 or -1; the robot's side of the
+        type-two singularities), the other side penalised as in :meth:`Robot.objective_from_state`;
+        0 accepts both.
 
     Attributes
     ----------
@@ -50,6 +53,7 @@ class PathObjective:
     early: bool = False
     block_growth: int | None = 4
     evaluations: int = 0
+    side: float = 0.0
     _prepared: tuple = field(init=False, repr=False)
     _score: np.ndarray = field(init=False, repr=False)
 
@@ -74,7 +78,7 @@ class PathObjective:
         # (3, S, 1), C-contiguous so that every (3, S, K) temporary is contiguous too (faster ufuncs).
         lam = np.ascontiguousarray(self.robot.lambdas_from_q(np.asarray(q, dtype=np.float64)).T)[:, :, None]
         joints = self._prepared if isinstance(index, slice) else self._prepared.take(index)
-        return self.robot.objective_from_state(self.robot.chain_state(joints, lam))
+        return self.robot.objective_from_state(self.robot.chain_state(joints, lam), self.side)
 
     def full(self, q: np.ndarray) -> np.ndarray:
         """F(O, q) (not negated) for q (S, r), every point evaluated; counts S·K FEs."""

@@ -83,20 +83,21 @@ def caching() -> bool:
     return numba is not None and _cache_ok
 
 
-def jit(fn=None, *, inline: bool = False):
+def jit(fn=None, *, inline: bool = False, nogil: bool = False):
     """``numba.njit(cache=True, error_model='numpy')``, without the cache if no location is writable.
 
     ``error_model='numpy'``: a division by zero gives inf/nan as in the numpy reference, not an
     exception. No fastmath: the kernels must round exactly as numpy does. ``inline=True`` inlines
     the function into its callers in numba's IR (small helpers called per FE: a real call would
-    also pay the reference counts of every array argument).
+    also pay the reference counts of every array argument). ``nogil=True`` releases the GIL while
+    the compiled code runs, so other Python threads (a node's timers) keep running meanwhile.
     """
     global _cache_ok
     if fn is None:
-        return lambda f: jit(f, inline=inline)
+        return lambda f: jit(f, inline=inline, nogil=nogil)
     if numba is None:
         return fn
-    options = {"error_model": "numpy", "inline": "always" if inline else "never"}
+    options = {"error_model": "numpy", "inline": "always" if inline else "never", "nogil": bool(nogil)}
     if _cache_ok:
         try:
             return numba.njit(cache=True, **options)(fn)

@@ -70,18 +70,20 @@ def use_compiled(requested: bool = True) -> bool:
 
 
 # -- inputs ------------------------------------------------------------------------------------
-def geometry(robot: Robot) -> tuple[tuple, tuple]:
-    """Per-chain constants (10 rows x 3 chains, row-major) and 4 scalars of the criterion, from the robot.
+def geometry(robot: Robot, side: float = 0.0) -> tuple[tuple, tuple]:
+    """Per-chain constants (10 rows x 3 chains, row-major) and 5 scalars of the criterion, from the robot.
 
     Scalars: (|d|² below which a chain is degenerate [m²], smallest penalty, 1/L [1/m], 1.0 for the
-    negative working mode else 0.0). Passed as arguments, never as globals, so a cached kernel
-    cannot go stale when the robot's constants change.
+    negative working mode else 0.0, the accepted sign of det A: ``side`` of
+    :meth:`Robot.objective_from_state`, 0.0 for either). Passed as arguments, never as globals, so a
+    cached kernel cannot go stale when the robot's constants change.
     """
     k = robot._consts                                          # what chain_state reads, (3,) each
     geo = np.stack([k["g0x"], k["g0y"], k["ux"], k["uy"], k["l1sq"], k["l1sq_minus_l2sq"], k["reach_max"],
                     k["reach_min"], k["stroke_min"], k["stroke_max"]]).astype(np.float64)
     cfg = robot.config
-    scalars = (_MIN_DISTANCE ** 2, _MIN_PENALTY, 1.0 / cfg.characteristic_length, 1.0 if cfg.mode_sign < 0 else 0.0)
+    scalars = (_MIN_DISTANCE ** 2, _MIN_PENALTY, 1.0 / cfg.characteristic_length, 1.0 if cfg.mode_sign < 0 else 0.0,
+               _side(side))
     # Tuples, not arrays: passed by value into the per-FE helpers (an array argument costs two
     # atomic reference counts per call).
     return tuple(float(g) for g in geo.ravel()), tuple(float(c) for c in scalars)
@@ -94,6 +96,14 @@ def point_arrays(robot: Robot, points) -> tuple[np.ndarray, ...]:
     """
     j = robot.platform_joints(np.asarray(points, dtype=np.float64).reshape(-1, 3))
     return tuple(np.ascontiguousarray(a, dtype=np.float64) for a in (j.px, j.py, j.rpx, j.rpy))
+
+
+def _side(side) -> float:
+    """``side`` as the criterion reads it: 1.0, -1.0 or 0.0 (either side), or ValueError."""
+    value = float(side)
+    if value not in (-1.0, 0.0, 1.0):
+        raise ValueError(f"side must be +1, -1 (the sign of det A to accept) or 0 (either); got {side!r}")
+    return value
 
 
 # -- the criterion -----------------------------------------------------------------------------
@@ -167,6 +177,8 @@ def _violation(d2, lam, geo, i):
 def _objective(l0, l1, l2, pt, geo, scal):
     """Penalised criterion for λ = (l0, l1, l2) at one point: f = 1/κ(J_h) if feasible, else -violation.
 
+    With ``scal[4]`` = ±1 a feasible point whose det M does not have that sign scores -(f + 1e-12).
+
     ``pt`` = (P_x, P_y, (Rp)_x, (Rp)_y) of the point, chain by chain (see _point). Scalars and tuples
     only, so a call costs no reference counting.
     """
@@ -190,6 +202,8 @@ def _objective(l0, l1, l2, pt, geo, scal):
     feasible = ok0 and ok1 and ok2
     f = _inverse_condition(c2, c1, det * det, feasible)
     if feasible:
+        if scal[4] != 0.0 and not det * scal[4] > 0.0:
+            return -(f + scal[1])
         return f
     v = _violation(d20, l0, geo, 0) + _violation(d21, l1, geo, 1) + _violation(d22, l2, geo, 2)
     return -_max(v, scal[1])
@@ -226,6 +240,39 @@ def _criterion_matrix(Q, free, geo, scal, px, py, rpx, rpy):
         for k in range(K):
             out[s, k] = _objective(l0, l1, l2, _point(px, py, rpx, rpy, k), geo, scal)
     return out
+
+
+# -- straight segments in (x, y, φ, λ), for the reconfiguration search -------------------------------
+@jit
+def _segment_prefix(a, b, n, geo, scal, pj, floor):
+    """Leading samples a + (b - a)·k/n, k = 0..n, of a segment in (x, y, φ, λ₁, λ₂, λ₃) that are safe.
+
+    Safe: feasible, on the side ``scal[4]`` of det A (when not 0) and criterion ≥ ``floor`` and > 0.
+    ``pj`` = the platform joints p_i in the platform frame, (p₁x, p₂x, p₃x, p₁y, p₂y, p₃y), m. Returns
+    the count of safe samples before the first unsafe one (n + 1: the whole segment is safe).
+    """
+    inv = 1.0 / n
+    for k in range(n + 1):
+        t = k * inv
+        x = a[0] + t * (b[0] - a[0])
+        y = a[1] + t * (b[1] - a[1])
+        phi = a[2] + t * (b[2] - a[2])
+        l0 = a[3] + t * (b[3] - a[3])
+        l1 = a[4] + t * (b[4] - a[4])
+        l2 = a[5] + t * (b[5] - a[5])
+        c, s = math.cos(phi), math.sin(phi)
+        rx0, rx1, rx2 = pj[0] * c - pj[3] * s, pj[1] * c - pj[4] * s, pj[2] * c - pj[5] * s
+        ry0, ry1, ry2 = pj[0] * s + pj[3] * c, pj[1] * s + pj[4] * c, pj[2] * s + pj[5] * c
+        pt = (x + rx0, x + rx1, x + rx2, y + ry0, y + ry1, y + ry2, rx0, rx1, rx2, ry0, ry1, ry2)
+        f = _objective(l0, l1, l2, pt, geo, scal)
+        if not (f >= floor and f > 0.0):
+            return k
+    return n + 1
+
+
+def segment_prefix(a: np.ndarray, b: np.ndarray, n: int, geo: tuple, scal: tuple, pj: tuple, floor: float) -> int:
+    """Compiled :func:`_segment_prefix`: a, b (6,) float64 configurations, n ≥ 1 steps; see there."""
+    return int(_segment_prefix(a, b, n, geo, scal, pj, floor))
 
 
 # -- the fitness F(O, q) (negated, for the minimiser) ---------------------------------------------
@@ -489,7 +536,7 @@ def _spso_kernel(rng, lo, hi, size, budget, has_target, target, time_budget, sta
 
 def optimize_path(robot: Robot, points, *, early: bool, swarm_size: int = 40, max_evaluations: int | None = None,
                   target: float | None = None, time_budget: float | None = None, stagnation: int | None = None,
-                  stagnation_tol: float = 0.0, informants: int = 3, rng=None) -> SPSOResult:
+                  stagnation_tol: float = 0.0, informants: int = 3, rng=None, side: float = 0.0) -> SPSOResult:
     """Minimise -F(O, q_r) over the robot's stroke box with the compiled SPSO-2011.
 
     Same result as ``spso(PathObjective(robot, points, early=early, block_growth=1),
@@ -502,6 +549,7 @@ def optimize_path(robot: Robot, points, *, early: bool, swarm_size: int = 40, ma
     early : early-terminating fitness (Sec. III-C) instead of the unchanged one.
     swarm_size, max_evaluations, target, time_budget, stagnation, stagnation_tol, informants, rng :
         as for :func:`~prrr_planner.core.spso.spso` (``target`` on -F, ``time_budget`` in s).
+    side : accepted sign of det A (+1, -1) or 0 for either, as in :meth:`Robot.objective_from_state`.
 
     Returns
     -------
@@ -516,7 +564,7 @@ def optimize_path(robot: Robot, points, *, early: bool, swarm_size: int = 40, ma
                                            time_budget, stagnation)
     rng = np.random.default_rng(rng)
     p_link = 1.0 - (1.0 - 1.0 / size) ** informants
-    geo, scal = geometry(robot)
+    geo, scal = geometry(robot, side)
     free = np.asarray(robot.free_actuators, dtype=np.int64)
     x, value, evaluations, iterations, reached, code = _spso_kernel(
         rng, lo, hi, size, _NO_LIMIT if budget == math.inf else int(budget), target is not None,
@@ -544,16 +592,17 @@ class CompiledObjective:
     robot : the robot, with the redundancy r of q_r.
     points : (K, 3) optimization points (x, y, φ), m and rad.
     early : early-terminating form (uses ``bound``, the personal bests).
+    side : accepted sign of det A (+1, -1) or 0 for either (see :meth:`Robot.objective_from_state`).
     """
 
-    def __init__(self, robot: Robot, points, early: bool = False):
+    def __init__(self, robot: Robot, points, early: bool = False, side: float = 0.0):
         self.robot = robot
         self.points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         if len(self.points) == 0:
             raise ValueError("CompiledObjective needs at least one optimization point")
         self.early = bool(early)
         self.evaluations = 0
-        self._geo, self._scal = geometry(robot)
+        self._geo, self._scal = geometry(robot, side)
         self._free = np.asarray(robot.free_actuators, dtype=np.int64)
         self._points = point_arrays(robot, self.points)
         self._score = np.zeros(len(self.points))
@@ -646,7 +695,7 @@ def warm_up() -> float:
     t0 = time.perf_counter()
     rows = np.zeros((10, 3))
     rows[_L1SQ], rows[_SMIN], rows[_SMAX], rows[_RMAX] = 1.0, -1.0, 1.0, 2.0
-    geo, scal = tuple(float(g) for g in rows.ravel()), (1e-24, 1e-12, 1.0, 0.0)
+    geo, scal = tuple(float(g) for g in rows.ravel()), (1e-24, 1e-12, 1.0, 0.0, 0.0)
     pts = tuple(np.full((3, 2), 0.5) for _ in range(4))
     free = np.array([0], dtype=np.int64)
     rng = np.random.default_rng(0)
@@ -655,4 +704,5 @@ def warm_up() -> float:
         _spso_kernel(rng, lo, hi, 4, 40, True, -2.0, 1.0, time.perf_counter(), 2, 0.0, 0.5, early,
                      np.array([W, C]), free, geo, scal, *pts)
     greedy_cover_dense(np.eye(3, dtype=bool), None, 1)
+    segment_prefix(np.zeros(6), np.ones(6), 2, geo, scal, (0.0,) * 6, 0.0)
     return time.perf_counter() - t0

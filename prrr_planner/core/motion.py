@@ -52,17 +52,26 @@ class MotionSettings:
     cartesian_speed : platform speed along the path, m/s (rotation counted as L·φ̇).
     reconfiguration_speed : largest prismatic speed while reconfiguring, m/s.
     substeps : samples of the continuous motion checked between consecutive waypoints.
+    reconfiguration_budget : wall-clock budget of the reconfiguration search when no straight line
+        to the path start is safe, s (see :func:`~prrr_planner.core.reconfiguration.search`).
+    seed : seed of the search's numpy Generator (the same seed and a search that ends within the
+        budget give the same motion).
     """
 
     cartesian_speed: float = 0.1
     reconfiguration_speed: float = 0.05
     substeps: int = 4
+    reconfiguration_budget: float = 0.05
+    seed: int | None = 0
 
     def __post_init__(self):
         if not (self.cartesian_speed > 0 and self.reconfiguration_speed > 0):
             raise ValueError("MotionSettings: speeds must be > 0 m/s")
         if int(self.substeps) != self.substeps or self.substeps < 1:
             raise ValueError(f"MotionSettings: substeps must be an integer >= 1, got {self.substeps!r}")
+        if not (self.reconfiguration_budget > 0 and np.isfinite(self.reconfiguration_budget)):
+            raise ValueError("MotionSettings: reconfiguration_budget must be a finite time > 0 s, got "
+                             f"{self.reconfiguration_budget!r}")
 
 
 @dataclass(frozen=True)
@@ -92,8 +101,12 @@ def _end_error(end_pose: np.ndarray, goal: np.ndarray) -> tuple[float, float]:
 
 
 def plan_motion(planner, poses, start: RobotState, motion: MotionSettings = MotionSettings()) -> Motion:
-    """Plan q_r for ``poses`` (N, 3), then the trajectory from ``start``, then check it as executed."""
-    return motion_for_plan(planner, planner.plan(poses), start, motion)
+    """Plan q_r for ``poses`` (N, 3), then the trajectory from ``start``, then check it as executed.
+
+    The plan is constrained to ``start``'s side of the type-two singularities (``planner.plan(poses,
+    start)``): the best q_r this robot can get to.
+    """
+    return motion_for_plan(planner, planner.plan(poses, start), start, motion)
 
 
 def motion_for_plan(planner, plan, start: RobotState, motion: MotionSettings = MotionSettings()) -> Motion:
@@ -109,7 +122,8 @@ def motion_for_plan(planner, plan, start: RobotState, motion: MotionSettings = M
                               start_lambdas=start.joints[:3], start_theta=start.joints[3:],
                               start_velocities=start.velocities, cartesian_speed=motion.cartesian_speed,
                               reconfiguration_speed=motion.reconfiguration_speed, min_dexterity=min_dex,
-                              spacing=planner.map.delta)
+                              spacing=planner.map.delta, reconfiguration_budget=motion.reconfiguration_budget,
+                              rng=motion.seed)
     if not result.success:
         return Motion(plan, None, None, False, result.message)
     traj = result.trajectory

@@ -5,10 +5,16 @@ the greedy cover of the trajectory points by those discs gives the optimization 
 trajectory point that no disc covers (outside the map's domain, or turned more than a tolerance away
 from the map's orientation φ₀) becomes an optimization point itself, so F over O still bounds F over
 the whole path wherever the map gives no guarantee.
+
+:meth:`PathCoverer.cover` runs a compiled kernel (:func:`_cover_kernel`, numba) when numba is
+available: the same pair search, compaction and greedy, one scalar at a time, with the same
+choices and tie-breaks (all integers and the same float comparisons), so it returns the same
+cover as the numpy reference :meth:`PathCoverer.cover_numpy`.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,6 +22,7 @@ import scipy.sparse as sp
 from scipy import ndimage
 
 from .cover import greedy_cover
+from .jit import jit
 from .radius_map import RadiusMap
 
 # Largest dense (trajectory point x candidate disc) incidence, in cells (= bytes). Above it the
@@ -129,6 +136,10 @@ class PathCoverer:
         local_max = ndimage.maximum_filter(np.maximum(radius, 0.0), footprint=near, mode="constant", cval=0.0)
         self._prefix = np.searchsorted(dist[order], local_max.ravel() + slack + 1e-12, side="right")
         self._lookup = np.zeros(self._radius.size, dtype=np.int64)             # scratch, see cover()
+        self._slot = np.full(self._radius.size, -1, dtype=np.int64)            # scratch of the kernel
+        self._compiled = _compiled_available()
+        if self._compiled:                    # compile or load the kernel now, not on the first path
+            self.cover(np.zeros((0, 3)))
 
     def nearest(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Nearest grid point of each (x, y): flat padded index, (x, y) in m, and whether in the domain."""
@@ -150,7 +161,24 @@ class PathCoverer:
         return np.where(in_domain, self._radius[flat], 0.0)
 
     def cover(self, trajectory: np.ndarray) -> PathCover:
-        """Optimization points for trajectory points X_D (M, 3)."""
+        """Optimization points for trajectory points X_D (M, 3), m and rad.
+
+        The compiled kernel when numba is available (about 0.1 ms for a 221-point circle), else
+        :meth:`cover_numpy`; both give the same cover. Not thread-safe: both use scratch arrays of
+        this coverer (give each thread its own coverer).
+        """
+        if not self._compiled:
+            return self.cover_numpy(trajectory)
+        m = self.map
+        X = np.ascontiguousarray(np.asarray(trajectory, dtype=np.float64).reshape(-1, 3))
+        points, covered_by, from_map = _cover_kernel(
+            X, float(m.x[0]), float(m.y[0]), float(m.delta), m.x.size, m.y.size, self._pad, self._shape[1],
+            self._radius2, self._stencil, self._stencil_x, self._stencil_y, self._prefix, float(m.phi0),
+            self.phi_tolerance, self._slot)
+        return PathCover(points, covered_by, from_map)
+
+    def cover_numpy(self, trajectory: np.ndarray) -> PathCover:
+        """:meth:`cover` in numpy: the readable reference of the compiled kernel."""
         m = self.map
         X = np.asarray(trajectory, dtype=np.float64).reshape(-1, 3)
         M = len(X)
@@ -205,3 +233,153 @@ class PathCoverer:
         points = np.vstack([map_points, X[own]])
         from_map = np.r_[np.ones(len(chosen_xy), dtype=bool), np.zeros(own.size, dtype=bool)]
         return PathCover(points, covered_by, from_map)
+
+
+def _compiled_available() -> bool:
+    from . import kernels  # numba's availability is decided there (one warning for the whole package)
+    return kernels.available()
+
+
+@jit
+def _cover_kernel(X, x0, y0, delta, nx, ny, pad, ncols, radius2, stencil, stencil_x, stencil_y, prefix, phi0,
+                  phi_tolerance, slot):
+    """:meth:`PathCoverer.cover_numpy` one scalar at a time; returns (points, covered_by, from_map).
+
+    Parameters
+    ----------
+    X : (M, 3) trajectory points, m and rad.
+    x0, y0, delta, nx, ny : the map's grid (first point [m], spacing [m], sizes).
+    pad, ncols : the padding of the padded grid and its row length.
+    radius2 : (cells,) squared disc radii on the padded grid, -1 off the domain.
+    stencil, stencil_x, stencil_y : (S,) flat offsets and their (x, y) in m, by distance.
+    prefix : (cells,) how much of the stencil can reach a point nearest each cell.
+    phi0, phi_tolerance : the map's orientation and the tolerance, rad.
+    slot : (cells,) int64 scratch, all -1 on entry and on return.
+    """
+    M = X.shape[0]
+    flat = np.zeros(M, dtype=np.int64)
+    gx = np.zeros(M)
+    gy = np.zeros(M)
+    eligible = np.zeros(M, dtype=np.bool_)
+    total = 0
+    for e in range(M):
+        fi = np.rint((X[e, 0] - x0) / delta)
+        fj = np.rint((X[e, 1] - y0) / delta)
+        if not (fi >= 0 and fi < nx and fj >= 0 and fj < ny):      # NaN: outside
+            continue
+        i, j = np.int64(fi), np.int64(fj)
+        f = (i + pad) * ncols + (j + pad)
+        if radius2[f] < 0:
+            continue
+        d = X[e, 2] - phi0
+        if not abs(math.atan2(math.sin(d), math.cos(d))) <= phi_tolerance:
+            continue
+        flat[e] = f
+        gx[e] = x0 + i * delta
+        gy[e] = y0 + j * delta
+        eligible[e] = True
+        total += prefix[f]
+    # (trajectory point, candidate) hits in path order; candidates named by first appearance.
+    pair_point = np.empty(total, dtype=np.int64)
+    pair_cand = np.empty(total, dtype=np.int64)
+    point_start = np.zeros(M + 1, dtype=np.int64)
+    cand_key = np.empty(total, dtype=np.int64)
+    cand_last = np.empty(total, dtype=np.int64)
+    n_pairs = 0
+    n_cand = 0
+    for e in range(M):
+        point_start[e] = n_pairs
+        if not eligible[e]:
+            continue
+        f = flat[e]
+        offx = gx[e] - X[e, 0]
+        offy = gy[e] - X[e, 1]
+        for c in range(prefix[f]):
+            key = f + stencil[c]
+            dist2 = offx + stencil_x[c]
+            dist2 *= dist2
+            dy = offy + stencil_y[c]
+            dy *= dy
+            dist2 += dy
+            if dist2 <= radius2[key]:
+                u = slot[key]
+                if u < 0:
+                    u = n_cand
+                    slot[key] = u
+                    cand_key[u] = key
+                    n_cand += 1
+                cand_last[u] = e                  # the last point it covers along the path
+                pair_point[n_pairs] = e
+                pair_cand[n_pairs] = u
+                n_pairs += 1
+    point_start[M] = n_pairs
+    for u in range(n_cand):
+        slot[cand_key[u]] = -1
+    # Sets in grid order (ties go to the lowest grid index), as the reference's compaction.
+    order = np.argsort(cand_key[:n_cand])
+    rank_of = np.empty(n_cand, dtype=np.int64)
+    for r in range(n_cand):
+        rank_of[order[r]] = r
+    count = np.zeros(n_cand, dtype=np.int64)
+    for p in range(n_pairs):
+        pair_cand[p] = rank_of[pair_cand[p]]
+        count[pair_cand[p]] += 1
+    # The members of each set (CSR), and the keys gain·scale + priority of cover._keys.
+    set_start = np.zeros(n_cand + 1, dtype=np.int64)
+    for r in range(n_cand):
+        set_start[r + 1] = set_start[r] + count[r]
+    fill = set_start[:n_cand].copy()
+    members = np.empty(n_pairs, dtype=np.int64)
+    for p in range(n_pairs):
+        r = pair_cand[p]
+        members[fill[r]] = pair_point[p]
+        fill[r] += 1
+    priority = np.empty(n_cand, dtype=np.int64)
+    scale = 1
+    for r in range(n_cand):
+        priority[r] = M - cand_last[order[r]]
+        scale = max(scale, priority[r] + 1)
+    gains = np.empty(n_cand, dtype=np.int64)
+    for r in range(n_cand):
+        gains[r] = count[r] * scale + priority[r]
+    covered_by = np.full(M, -1, dtype=np.int64)
+    chosen = np.empty(n_cand, dtype=np.int64)
+    picks = 0
+    while n_cand > 0:
+        j = 0
+        for c in range(1, n_cand):
+            if gains[c] > gains[j]:
+                j = c
+        if gains[j] < scale:                  # gain 0: nothing left to cover
+            break
+        for k in range(set_start[j], set_start[j + 1]):
+            e = members[k]
+            if covered_by[e] < 0:
+                covered_by[e] = picks
+                for p in range(point_start[e], point_start[e + 1]):
+                    gains[pair_cand[p]] -= scale  # every set holding e loses one
+        chosen[picks] = j
+        picks += 1
+    n_own = 0
+    for e in range(M):
+        if covered_by[e] < 0:
+            n_own += 1
+    points = np.empty((picks + n_own, 3))
+    from_map = np.zeros(picks + n_own, dtype=np.bool_)
+    for k in range(picks):
+        key = cand_key[order[chosen[k]]]
+        gi = key // ncols
+        gj = key - gi * ncols
+        points[k, 0] = x0 + (gi - pad) * delta
+        points[k, 1] = y0 + (gj - pad) * delta
+        points[k, 2] = phi0
+        from_map[k] = True
+    k = picks
+    for e in range(M):
+        if covered_by[e] < 0:
+            covered_by[e] = k
+            points[k, 0] = X[e, 0]
+            points[k, 1] = X[e, 1]
+            points[k, 2] = X[e, 2]
+            k += 1
+    return points, covered_by, from_map

@@ -4,6 +4,8 @@
 optimization points from the map (Sec. III-B), maximises F(O, q_r) with SPSO-2011 (with the
 early-terminating fitness of Sec. III-C for the 'c/…' variants) and always checks the result on
 every trajectory point. It never raises on bad input: the :class:`Plan` says what is wrong.
+``plan(poses, start)`` accepts only q_r that keep the whole path on the robot's side of the type-two
+singularities (the sign of det A at ``start``): the best setting this robot can get to.
 """
 
 from __future__ import annotations
@@ -105,7 +107,8 @@ class Plan:
     ----------
     q_r : (r,) positions of the free prismatic actuators, m.
     lambdas : (3,) all prismatic positions (locked ones 0), m.
-    objective : F over *all* trajectory points at q_r (the safety check, always computed).
+    objective : F over *all* trajectory points at q_r (the safety check, always computed); planned with
+        a start state, points on the other side of the type-two singularities count as < 0.
     reduced_objective : F over the optimization points the optimizer used.
     evaluations : FEs spent by the optimizer (the safety check's M FEs not included).
     iterations : SPSO iterations.      elapsed_s : wall time of the whole plan, s.
@@ -230,13 +233,40 @@ class RedundancyPlanner:
         """The trajectory points X_D (M, 3) of a path (N, 3): yaw unwrapped, steps ≤ δ in (x, y, L·φ)."""
         return resample_path(poses, self.settings.spacing or self.map.delta, self.robot.config.characteristic_length)
 
-    def plan(self, poses) -> Plan:
-        """Plan q_r for a path of poses (N, 3) = (x [m], y [m], φ [rad]); never raises on bad input."""
-        start = time.perf_counter()
+    def start_side(self, state) -> float:
+        """Sign of det A (+1.0 or -1.0) of the robot at ``state`` (a RobotState: pose and λ = joints[:3]).
+
+        0.0 if that state is unreachable or singular (the robot is on no side).
+        """
+        pose = np.asarray(state.pose, dtype=np.float64).reshape(1, 3)
+        return float(self.robot.singularity_side(pose, np.asarray(state.joints, dtype=np.float64)[:3])[0])
+
+    def plan(self, poses, start=None) -> Plan:
+        """Plan q_r for a path of poses (N, 3) = (x [m], y [m], φ [rad]); never raises on bad input.
+
+        Parameters
+        ----------
+        poses : (N, 3) the path.
+        start : the robot's current :class:`~prrr_planner.core.motion.RobotState`, or None. Given, only
+            q_r that put every optimization and trajectory point on the robot's side of the type-two
+            singularities (the sign of det A at ``start.pose`` and λ = ``start.joints[:3]``) are
+            accepted: a setting on the other side cannot be reached without crossing det A = 0, so it
+            is penalised like an infeasible one (see :meth:`Robot.objective_from_state`). None plans
+            over both sides, as the paper does.
+        """
+        start_time = time.perf_counter()
         s = self.settings
         p, reason = self.validate(poses)
         if p is None:
-            return self._refuse(reason, start)
+            return self._refuse(reason, start_time)
+        side = 0.0
+        if start is not None:
+            side = self.start_side(start)
+            if side == 0.0:
+                return self._refuse("the robot's start state is unreachable or at a singularity (det A = 0 or "
+                                    "dexterity 0): it is on no side of the type-two singularities to plan on; "
+                                    "move it to a regular configuration first", start_time)
+        start = start_time
         X = self.resample(p)
         variant = VARIANTS[s.variant]
         if variant.reduced_points:
@@ -250,17 +280,17 @@ class RedundancyPlanner:
                  "stagnation": s.stagnation, "stagnation_tol": s.stagnation_tol,
                  "target": None if s.target is None else -s.target, "rng": np.random.default_rng(s.seed)}
         if kernels.use_compiled(s.compiled):
-            result = kernels.optimize_path(self.robot, points, early=variant.early_termination, **stops)
+            result = kernels.optimize_path(self.robot, points, early=variant.early_termination, side=side, **stops)
         else:
             objective = PathObjective(self.robot, points, early=variant.early_termination,
-                                      block_growth=s.block_growth)
+                                      block_growth=s.block_growth, side=side)
             result = spso(objective, self.robot.stroke_bounds(), bounded=objective.bounded, **stops)
         q = result.x
         lam = self.robot.lambdas_from_q(q)
         reduced = -result.value
         # The safety check on every trajectory point, whatever the variant (one chain state for both).
         state = self.robot.state(X, lam)
-        full = float(self.robot.objective_from_state(state).min())
+        full = float(self.robot.objective_from_state(state, side).min())
         theta, feasible = self.robot.ik_from_state(state)
         common = {"q_r": q, "lambdas": lam, "objective": full, "reduced_objective": reduced,
                   "evaluations": result.evaluations, "iterations": result.iterations,
@@ -270,6 +300,12 @@ class RedundancyPlanner:
             return self._refuse(f"no actuator setting found that reaches every pose: pose {i} of the "
                                 f"resampled path at ({X[i, 0]:.3f}, {X[i, 1]:.3f}) m is unreachable "
                                 f"(best setting q_r = {np.round(q, 4).tolist()} m)", start, X, **common)
+        if full < 0.0:
+            i = int(np.argmin(self.robot.objective_from_state(state, side)))
+            return self._refuse(f"no actuator setting found that keeps the path on the robot's side of the "
+                                f"type-two singularities (det A of the robot's sign): pose {i} of the resampled "
+                                f"path at ({X[i, 0]:.3f}, {X[i, 1]:.3f}) m is across one (best setting q_r = "
+                                f"{np.round(q, 4).tolist()} m)", start, X, **common)
         if full < s.min_dexterity:
             return self._refuse(f"best dexterity along the path {full:.4f} is below the minimum "
                                 f"{s.min_dexterity:.4f}", start, X, **common)

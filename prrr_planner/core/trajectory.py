@@ -2,8 +2,9 @@
 
 The redundant actuators move to q_r while the platform goes from where it is to the path's first
 pose (the paper's selective discrete strategy: λ is locked during the path). The reconfiguration is
-checked for reachability and minimum dexterity at every sample; three orders of motion are tried
-(together, actuators first, platform first) and the first safe one is used. Joint order is
+checked for reachability, the side of the type-two singularities and minimum dexterity at every
+sample; three straight orders of motion are tried (together, actuators first, platform first), then
+a search (core/reconfiguration.py) within a time budget. Joint order is
 (λ_1, λ_2, λ_3, θ_1, θ_2, θ_3), the order of ``RobotConfig.joint_names``.
 """
 
@@ -140,37 +141,25 @@ def _velocities(times: np.ndarray, positions: np.ndarray) -> np.ndarray:
 
 
 def reconfiguration(robot: Robot, start_pose, start_lambdas, goal_pose, goal_lambdas, *, spacing: float,
-                    min_dexterity: float) -> tuple[np.ndarray, np.ndarray, str]:
+                    min_dexterity: float, time_budget: float = 0.05, rng=None) -> tuple[np.ndarray, np.ndarray, str]:
     """Sampled (poses (n, 3), λ (n, 3)) from the current state to the path start, or a reason.
 
-    Returns empty arrays and the reason if every motion order meets an unreachable pose or falls
-    below ``min_dexterity``.
+    The straight lines first (together, actuators first, platform first), then a search within
+    ``time_budget`` s (see :func:`~prrr_planner.core.reconfiguration.search`; ``rng`` seeds it); steps
+    ≤ ``spacing`` in (x, y, L·φ) and in λ. Returns the samples and how they were found, or empty
+    arrays and the reason if no safe motion (reachable, same side of the type-two singularities,
+    dexterity ≥ ``min_dexterity``) was found.
     """
-    p0, p1 = np.asarray(start_pose, float), np.asarray(goal_pose, float)
-    l0, l1 = np.asarray(start_lambdas, float), np.asarray(goal_lambdas, float)
-    p1 = p1.copy()
-    p1[2] = p0[2] + np.angle(np.exp(1j * (p1[2] - p0[2])))          # turn the short way
-    L = robot.config.characteristic_length
-    span = max(np.hypot(*(p1[:2] - p0[:2])), L * abs(p1[2] - p0[2]), np.abs(l1 - l0).max(), 1e-9)
-    n = max(int(np.ceil(span / spacing)), 10) + 1
-    t = np.linspace(0.0, 1.0, n)[:, None]
-    orders = {"together": (t, t), "actuators first": (np.minimum(2 * t, 1), np.maximum(2 * t - 1, 0)),
-              "platform first": (np.maximum(2 * t - 1, 0), np.minimum(2 * t, 1))}
-    worst = []
-    for name, (s_lam, s_pose) in orders.items():
-        poses, lams = p0 + s_pose * (p1 - p0), l0 + s_lam * (l1 - l0)
-        state = robot.state(poses, lams)
-        f, ok = robot.dexterity_from_state(state), state.feasible
-        if ok.all() and f.min() >= min_dexterity and f.min() > 0:
-            return poses, lams, name
-        worst.append(f"{name}: {'unreachable pose' if not ok.all() else f'dexterity {f.min():.4f}'}")
-    return np.zeros((0, 3)), np.zeros((0, 3)), ("reconfiguration from the current state to the path start is "
-                                                f"not safe (min dexterity {min_dexterity}): " + "; ".join(worst))
+    from .reconfiguration import search
+    r = search(robot, start_pose, start_lambdas, goal_pose, goal_lambdas, spacing=spacing,
+               min_dexterity=min_dexterity, time_budget=time_budget, rng=rng)
+    return r.poses, r.lambdas, r.message
 
 
 def build_trajectory(robot: Robot, path_poses: np.ndarray, lambdas: np.ndarray, *, start_pose, start_lambdas,
                      start_theta, cartesian_speed: float, reconfiguration_speed: float, min_dexterity: float,
-                     spacing: float = 0.005, start_velocities=None) -> TrajectoryResult:
+                     spacing: float = 0.005, start_velocities=None, reconfiguration_budget: float = 0.05,
+                     rng=None) -> TrajectoryResult:
     """Reconfiguration + path, all six joints, for the resampled path (M, 3) and the planned λ (3,).
 
     Parameters
@@ -184,13 +173,16 @@ def build_trajectory(robot: Robot, path_poses: np.ndarray, lambdas: np.ndarray, 
     start_velocities : (6,) joint velocities of the running motion at the start (a robot that moves),
         m/s and rad/s; None or zeros for a robot at rest. The trajectory starts with them, so the
         take-over is smooth; the interpolation is checked afterwards (see motion_check).
+    reconfiguration_budget : wall-clock budget of the reconfiguration search, s (see :func:`reconfiguration`).
+    rng : seed or numpy Generator of the reconfiguration search.
     """
     if not (cartesian_speed > 0 and reconfiguration_speed > 0):
         return TrajectoryResult(None, "speeds must be > 0 m/s")
     path_poses = np.asarray(path_poses, float)
     lam = np.asarray(lambdas, float)
     r_poses, r_lams, how = reconfiguration(robot, start_pose, start_lambdas, path_poses[0], lam,
-                                           spacing=spacing, min_dexterity=min_dexterity)
+                                           spacing=spacing, min_dexterity=min_dexterity,
+                                           time_budget=reconfiguration_budget, rng=rng)
     if len(r_poses) == 0:
         return TrajectoryResult(None, how)
     poses = np.vstack([r_poses, path_poses[1:]])

@@ -17,6 +17,7 @@ from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path as FilePath
 
+import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
@@ -28,9 +29,9 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
+from prrr_planner.nodes.cdr import encode_path
 from prrr_planner.nodes.common import LATCHED
 from prrr_planner.nodes.controller_node import STATUS as CONTROLLER_STATUS
-from prrr_planner.nodes.conversions import poses_to_path
 from prrr_planner.nodes.planner_node import NODE_STATUS, PATH_STATUS
 
 RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
@@ -163,6 +164,10 @@ class PlannerClient:
                                                          RELIABLE)
         self._sub(JointState, f"{ns}/{planner}/redundant_actuators", "actuators", LATCHED)
         self._sub(JointTrajectory, f"{ns}/{controller}/joint_trajectory", "trajectory", RELIABLE)
+        # The same as CDR bytes: arrival times without this client's own deserialization (latency figures).
+        self.subscriptions["trajectory_raw"] = self.node.create_subscription(
+            JointTrajectory, f"{ns}/{controller}/joint_trajectory", self.inbox["trajectory_raw"].add, RELIABLE,
+            raw=True)
         self._sub(DiagnosticArray, "/diagnostics", "diagnostics", EVERYTHING)
         self._sub(PoseStamped, f"{ns}/{controller}/end_effector_pose", "pose", RELIABLE)
         self._sub(JointState, f"{ns}/joint_states", "joint_states", RELIABLE)
@@ -221,10 +226,12 @@ class PlannerClient:
     def publish_path(self, poses, frame_id: str | None = None, stamp_sec: int | None = None) -> tuple[int, int]:
         """Publish a path; returns its (sec, nanosec) stamp, unique per client, which the outcome names."""
         self._stamp += 1
-        msg = poses_to_path(poses, self.frame_id if frame_id is None else frame_id)
-        msg.header.stamp.sec = self._stamp if stamp_sec is None else stamp_sec
-        self.path_pub.publish(msg)
-        return msg.header.stamp.sec, msg.header.stamp.nanosec
+        stamp = (self._stamp if stamp_sec is None else stamp_sec, 0)
+        data = encode_path(np.asarray(poses, dtype=float).reshape(-1, 3), self.frame_id if frame_id is None
+                           else frame_id, stamp)
+        self.published_at = time.monotonic()        # just before it leaves: latency figures start here
+        self.path_pub.publish(data)
+        return stamp
 
     def status(self, name: str, predicate, timeout: float, since: int) -> dict | None:
         """The first status ``name`` (from diagnostics index ``since``) whose values satisfy ``predicate``.

@@ -35,6 +35,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
+from prrr_planner.core import kernels, motion_check
 from prrr_planner.core.motion_check import BRANCH_TOLERANCE, check_motion, pose_distance_to_segment
 from prrr_planner.core.robot import Robot
 from prrr_planner.core.timeline import Timeline
@@ -131,6 +132,8 @@ class ControllerNode(Node):
         self.create_timer(1.0, self._diagnose)
         self.add_on_set_parameters_callback(self._on_parameters)
         self._publish_markers()
+        if kernels.available():            # compile (first start) or load the validation kernels now
+            motion_check.warm_up()
         self.get_logger().info(f"ready: {len(self.names)} joints, home pose {self.pose.tolist()}; trajectories on "
                                f"{self.sub_trajectory.topic_name}, joint states on {self.pub_joints.topic_name}")
 

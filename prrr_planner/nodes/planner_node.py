@@ -36,7 +36,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
-from prrr_planner.core import jit, kernels
+from prrr_planner.core import jit, kernels, motion_check
 from prrr_planner.core.map_file import load_map
 from prrr_planner.core.motion import MotionSettings, RobotState, motion_for_plan
 from prrr_planner.core.planner import Plan, PlannerSettings, RedundancyPlanner
@@ -78,6 +78,8 @@ PARAMETERS = {
     "reconfiguration_speed_mps": Param(0.05, "largest prismatic speed while reconfiguring [m/s]", 1e-3, 2.0),
     "min_dexterity": Param(0.05, "motions below this dexterity anywhere are refused [0..1]", 0.0, 1.0),
     "motion_substeps": Param(4, "samples of the continuous motion checked between waypoints", 1, 100),
+    "reconfiguration_budget_ms": Param(50.0, "time for the search of a safe reconfiguration when no straight "
+                                             "line to the path start is safe [ms]", 1.0, 10_000.0),
     "takeover_lead_ms": Param(100.0, "a new trajectory takes over this long after it is planned [ms]", 1.0,
                               10_000.0),
     "max_state_age_s": Param(0.5, "joint states older than this are never used [s]", 0.01, 60.0),
@@ -114,7 +116,8 @@ def planner_settings(v: dict) -> PlannerSettings:
 
 def motion_settings(v: dict) -> MotionSettings:
     return MotionSettings(cartesian_speed=v["cartesian_speed_mps"],
-                          reconfiguration_speed=v["reconfiguration_speed_mps"], substeps=v["motion_substeps"])
+                          reconfiguration_speed=v["reconfiguration_speed_mps"], substeps=v["motion_substeps"],
+                          reconfiguration_budget=v["reconfiguration_budget_ms"] / 1e3, seed=v["seed"])
 
 
 def check_values(v: dict) -> str:
@@ -164,7 +167,8 @@ class PlannerNode(Node):
         self._joints = None                      # (stamp_ns, positions (6,), velocities (6,), received monotonic)
         self._pose = None                        # (3,) last reported platform pose
         self._sent = None                        # Timeline of the trajectories this planner sent
-        self._last_pose = self.robot.config.home_pose.copy()
+        self._hold_pose = self.robot.config.home_pose.copy()      # platform pose of the timeline's held state
+        self._unconfirmed = None                 # the timeline with a trajectory the controller never answered
         self._cond = threading.Condition()
         self._pending = []                       # (sequence, raw bytes) not yet planned, oldest first
         self._sequence = 0
@@ -187,12 +191,14 @@ class PlannerNode(Node):
         if kernels.available():
             where = jit.CACHE_DIR or "no cache: every start compiles"
             self.get_logger().info(f"compiling kernels, first start only (cache: {where})")
-            seconds = kernels.warm_up()
-            self.get_logger().info(f"kernels ready in {seconds:.1f} s")
+            t0 = time.perf_counter()
+            kernels.warm_up()
+            motion_check.warm_up()
+            self.get_logger().info(f"kernels ready in {time.perf_counter() - t0:.1f} s")
         home = self.robot.config.home_pose
         start = RobotState(home, np.r_[np.zeros(3), self.robot.inverse_kinematics(home[None], np.zeros(3)).theta[0]])
         path = home + np.array([[0.0, 0.0, 0.0], [0.01, 0.0, 0.0], [0.01, 0.01, 0.0]])
-        motion_for_plan(self.planner, self.planner.plan(path), start, motion_settings(values))
+        motion_for_plan(self.planner, self.planner.plan(path, start), start, motion_settings(values))
 
     @staticmethod
     def _load(values: dict) -> tuple[Robot, object, str]:
@@ -266,7 +272,7 @@ class PlannerNode(Node):
     def _on_path(self, data: bytes) -> None:
         with self._cond:                          # only enqueue: the worker decodes and plans
             self._sequence += 1
-            self._pending.append((self._sequence, data))
+            self._pending.append((self._sequence, data, time.perf_counter()))
             self._cond.notify()
 
     # -- planning ---------------------------------------------------------------------------------
@@ -283,7 +289,7 @@ class PlannerNode(Node):
             try:
                 if len(batch) > 1:
                     self._supersede(batch[:-1], batch[-1][0])
-                self._handle(*batch[-1], planner, values)
+                self._handle(*batch[-1][:2], planner, values, received=batch[-1][2])
             except Exception as exc:             # never let one path take the node down
                 self.get_logger().error(f"path {batch[-1][0]}: internal error {type(exc).__name__}: {exc}")
                 self._report(batch[-1][0], _stamp_of(batch[-1][1]), "error", f"internal error {type(exc).__name__}: "
@@ -297,7 +303,7 @@ class PlannerNode(Node):
         message = f"superseded by path {newest} before it was planned"
         statuses = [self.diagnostics.status(PATH_STATUS, "warn", message, self._outcome(seq, _stamp_of(data),
                                                                                          "superseded", message))
-                    for seq, data in older]
+                    for seq, data, _ in older]
         with self._cond:
             self._answered += len(older)
         self.diagnostics.publish(statuses)
@@ -318,22 +324,27 @@ class PlannerNode(Node):
                               "(max_state_age_s); is the controller running?")
             stamp, pos, vel, _ = self._joints
             reported_pose = self._pose
-        sent = self._sent
-        if sent is not None and np.abs(sent.sample(stamp).positions - pos).max() <= MATCH_TOLERANCE:
-            state = sent.sample(at_ns)
-            return RobotState(self._pose_of(state.positions, self._guess(state)), state.positions,
-                              state.velocities), ""
+        # The timeline of what was sent; if the controller never answered the last trajectory, whichever
+        # of the two timelines (without it, with it) its joint states follow.
+        for sent in (self._sent, self._unconfirmed):
+            if sent is not None and np.abs(sent.sample(stamp).positions - pos).max() <= MATCH_TOLERANCE:
+                self._sent, self._unconfirmed = sent, None
+                state = sent.sample(at_ns)
+                return RobotState(self._pose_of(state.positions, self._guess(state)), state.positions,
+                                  state.velocities), ""
         if np.abs(vel).max() > REST_SPEED:
             return None, ("the robot is moving on a motion this planner did not send (its joint states differ "
                           "from the trajectories sent); send the path again once it is at rest")
-        self._sent = Timeline(pos)                # at rest: it stays where it is until commanded
-        guess = reported_pose if reported_pose is not None else self._last_pose
-        return RobotState(self._pose_of(pos, guess), pos), ""
+        guess = reported_pose if reported_pose is not None else self._hold_pose
+        pose = self._pose_of(pos, guess)
+        self._sent, self._unconfirmed = Timeline(pos), None     # at rest: it stays there until commanded
+        self._hold_pose = pose
+        return RobotState(pose, pos), ""
 
     def _guess(self, sample) -> np.ndarray:
         """A pose near the one of a timeline sample: between its waypoint poses."""
         if sample.segment is None or sample.segment.trajectory.poses is None:
-            return self._last_pose
+            return self._hold_pose
         traj, i = sample.segment.trajectory, sample.waypoint
         if sample.finished:
             return traj.poses[-1]
@@ -346,7 +357,7 @@ class PlannerNode(Node):
             raise MessageError("the robot's joint state cannot be assembled by forward kinematics")
         return fk.pose
 
-    def _handle(self, seq: int, data: bytes, planner: RedundancyPlanner, values: dict) -> None:
+    def _handle(self, seq: int, data: bytes, planner: RedundancyPlanner, values: dict, received: float) -> None:
         t0 = time.perf_counter()
         stamp = _stamp_of(data)
         try:
@@ -359,10 +370,20 @@ class PlannerNode(Node):
         except MessageError as exc:
             self._report(seq, stamp, "error", str(exc), None)
             return
-        plan = planner.plan(poses)
+        # Where the robot is now decides the side of the singularities the plan must stay on.
+        try:
+            now, reason = self._robot_state(self.get_clock().now().nanoseconds, values)
+        except MessageError as exc:
+            now, reason = None, str(exc)
+        if now is None:
+            self._report(seq, stamp, "error", reason, None)
+            return
+        t_state = time.perf_counter()
+        plan = planner.plan(poses, now)
         if not plan.success:
             self._report(seq, stamp, "error", plan.message, plan)
             return
+        t_plan = time.perf_counter()
         # The take-over time comes after the plan, so only building and checking the trajectory, its
         # delivery and the controller's validation have to fit into the lead.
         start_ns = self.get_clock().now().nanoseconds + int(values["takeover_lead_ms"] * 1e6)
@@ -383,13 +404,17 @@ class PlannerNode(Node):
                          "time; raise takeover_lead_ms", plan)
             return
         traj = motion.trajectory
+        # Only what can still be sampled (joint states up to max_state_age_s old) is kept.
+        self._sent.prune(self.get_clock().now().nanoseconds - int(values["max_state_age_s"] * 1e9))
         before = self._sent.copy()
         self._sent.switch(start_ns, traj)
+        t_motion = time.perf_counter()
         self._publish(plan, traj, start_ns, values)
+        t_published = time.perf_counter()
         if values["confirm_with_controller"]:
             answer = self._answer(_ns_key(start_ns), timeout=values["takeover_lead_ms"] / 1e3 + 1.0)
-            if answer is None:
-                self._sent = None                 # unknown: the next path checks the joint states again
+            if answer is None:                    # the joint states will tell which timeline it follows
+                self._sent, self._unconfirmed = before, self._sent
                 self._report(seq, stamp, "error", "the controller did not answer the trajectory (is it running? "
                              "next to a controller without diagnostics set confirm_with_controller:=false)", plan)
                 return
@@ -401,10 +426,14 @@ class PlannerNode(Node):
             if takes_over != start_ns:            # it started late (it was at rest): follow its clock
                 self._sent = before
                 self._sent.switch(takes_over, traj)
-        self._last_pose = plan.trajectory_points[-1]
-        total_ms = (time.perf_counter() - t0) * 1e3
+        t_end = time.perf_counter()
         self._report(seq, stamp, "ok", motion.message, plan, extra={
-            "handling_time_ms": f"{total_ms:.3f}", "trajectory_points_sent": len(traj.times),
+            "handling_time_ms": f"{(t_end - t0) * 1e3:.3f}", "queued_ms": f"{(t0 - received) * 1e3:.3f}",
+            # where the time went: message in -> robot state -> plan -> motion -> published -> controller's answer
+            "time_split_ms": " ".join(f"{(b - a) * 1e3:.2f}" for a, b in
+                                      zip((t0, t_state, t_plan, t_motion, t_published),
+                                          (t_state, t_plan, t_motion, t_published, t_end))),
+            "trajectory_points_sent": len(traj.times),
             "trajectory_duration_s": f"{traj.duration:.3f}", "trajectory_stamp": _ns_key(start_ns),
             "motion_min_dexterity": f"{motion.check.min_dexterity:.4f}"})
         self.pub_markers.publish(self._markers(plan, values["frame_id"]))

@@ -12,7 +12,7 @@ import json
 import os
 import sys
 import tempfile
-import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -61,29 +61,38 @@ def main(argv=None) -> int:
     try:
         with running_nodes(nodes, domain_id=domain, log_dir=logdir) as run:
             client = run.client
-            latency, planning, handling, failures = [], [], [], 0
+            latency, planning, handling, splits, failures = [], [], [], [], 0
+            reasons = Counter()
             for path in paths:
-                n = len(client.inbox["trajectory"].messages)
-                t0 = time.monotonic()
+                n = len(client.inbox["trajectory_raw"].messages)
                 stamp = client.publish_path(path)
+                t0 = client.published_at
                 out = client.outcome(stamp, timeout=10.0)
                 if out is None or out["status"] != "ok":
                     failures += 1
+                    reasons[(out or {}).get("reason", "no outcome")[:90]] += 1
                     continue
-                if client.inbox["trajectory"].wait_for(lambda m: True, 10.0, since=n) is None:
+                if client.inbox["trajectory_raw"].wait_for(lambda m: True, 10.0, since=n) is None:
                     failures += 1
                     continue
-                latency.append((client.inbox["trajectory"].times[n] - t0) * 1e3)
+                latency.append((client.inbox["trajectory_raw"].times[n] - t0) * 1e3)
                 planning.append(float(out["planning_time_ms"]))
                 handling.append(float(out["handling_time_ms"]))
+                splits.append([float(out["queued_ms"])] + [float(v) for v in out["time_split_ms"].split()])
     except RuntimeError as exc:
         print(f"{exc} (logs in {logdir})", file=sys.stderr)
         return 1
     print(f"{len(latency)} of {len(paths)} paths planned ({failures} failed), circles r = {args.radius} m, "
           f"controller running, planner params {args.param or 'defaults'}")
+    for reason, count in reasons.most_common(5):
+        print(f"  refused {count}x: {reason}")
     print(f"end-to-end latency (path published -> trajectory received): {percentiles(latency)}")
     print(f"node's planning time (optimizer, incl. resampling and cover): {percentiles(planning)}")
     print(f"node's handling time (message in -> outcome, incl. the controller's answer): {percentiles(handling)}")
+    med = np.median(np.array(splits), axis=0)
+    print("  of it, medians: " + ", ".join(f"{name} {v:.2f} ms" for name, v in
+                                          zip(("queued", "decode + robot state", "plan", "motion (trajectory + check)",
+                                               "publish", "controller's answer"), med)))
     print("targets: p50 <= 5 ms, p99 <= 15 ms")
     if args.json:
         Path(args.json).write_text(json.dumps({"latency_ms": latency, "planning_ms": planning,

@@ -5,9 +5,12 @@ variant in both implementations in a shuffled order, so machine drift hits all o
 rules are the online defaults (50,000 FEs, stagnation 8 / 0.01) without the wall-clock budget (a
 budget would cut the slow runs and hide the difference). Prints medians with the 10th-90th
 percentile spread, the FE counts, the ratios of the targets (c/m : u/m time, u/s : c/m time against
-u/s : c/m FEs, each the median of per-case ratios) and the path cover time.
+u/s : c/m FEs, each the median of per-case ratios), then the path cover (compiled kernel against the
+numpy reference, interleaved) and the motion check (check_motion on ~256-waypoint trajectories x 4
+substeps, assemble_waypoints on 25,000 waypoints, compiled against numpy).
 
     OMP_NUM_THREADS=1 python -m prrr_planner.tools.bench_plan --redundancy 3 --cases 30
+    OMP_NUM_THREADS=1 python -m prrr_planner.tools.bench_plan --kernels-only --redundancy 1 2 3
 """
 
 from __future__ import annotations
@@ -81,15 +84,73 @@ def bench_redundancy(robot: Robot, r: int, cases: int, seed: int, modes: list[st
     if len(modes) == 2:
         speed = {v: np.median(np.asarray(ms[(v, "numpy")]) / np.asarray(ms[(v, "compiled")])) for v in VARIANTS}
         print("numpy / compiled time, median per case: " + ", ".join(f"{v} {x:.1f}x" for v, x in speed.items()))
-    cover = []
+    bench_cover(planner, paths, rng)
+
+
+def _timed(fn, arg) -> float:
+    t0 = time.perf_counter()
+    fn(arg)
+    return (time.perf_counter() - t0) * 1e3
+
+
+def bench_cover(planner: RedundancyPlanner, paths: list[np.ndarray], rng: np.random.Generator,
+                repeats: int = 20) -> None:
+    """Path cover time, compiled kernel and numpy reference interleaved on the same paths."""
+    coverer = planner.coverer
+    runs = {"compiled": coverer.cover, "numpy": coverer.cover_numpy}
+    ms = {k: [] for k in runs}
     for path in paths:
         X = planner.resample(path)
-        planner.coverer.cover(X)
-        for _ in range(20):
+        for _ in range(repeats):
+            for k in rng.permutation(list(runs)):
+                ms[k].append(_timed(runs[k], X))
+    n = len(planner.resample(paths[0]))
+    print(f"path cover, {n}-point circles, {len(paths)} paths x {repeats}: compiled {spread(ms['compiled'])} ms, "
+          f"numpy {spread(ms['numpy'])} ms median [p10-p90] (target <= 0.2 ms)")
+
+
+def bench_motion_check(robot: Robot, cases: int, seed: int, substeps: int = 4, repeats: int = 20) -> None:
+    """check_motion (planner's trajectories, with poses) and assemble_waypoints, compiled against numpy.
+
+    Trajectories of about 256 waypoints: 221-point circles of radius 0.1 m planned from home (r = 3);
+    assemble_waypoints on 25,000 waypoints (the trajectories' waypoints repeated).
+    """
+    from prrr_planner.core import motion_check as mc
+    from prrr_planner.core.motion import RobotState
+
+    rb = robot.with_redundancy(3)
+    planner = RedundancyPlanner(rb, load_map(default_map(3), rb), PlannerSettings(time_budget=None))
+    rng = np.random.default_rng(seed)
+    home = rb.config.home_pose
+    start = RobotState(home, np.r_[np.zeros(3), rb.inverse_kinematics(home[None], np.zeros(3)).theta[0]])
+    trajectories = []
+    while len(trajectories) < cases:
+        c = (rng.uniform(0.45, 0.75), rng.uniform(0.35, 0.55))
+        m = planner.plan_motion(circle(c, 0.1, 220), start)
+        if m.success:
+            trajectories.append(m.trajectory)
+    print(f"  warm-up of the motion-check kernels: {mc.warm_up():.2f} s")
+    sizes = [len(t.times) for t in trajectories]
+    ms = {"compiled": [], "numpy": []}
+    for tr in trajectories:
+        for _ in range(repeats):
+            for k in rng.permutation(list(ms)):
+                t0 = time.perf_counter()
+                mc.check_motion(rb, tr, start_pose=home, min_dexterity=0.05, substeps=substeps,
+                                compiled=k == "compiled")
+                ms[k].append((time.perf_counter() - t0) * 1e3)
+    print(f"\ncheck_motion, {cases} planned trajectories of {min(sizes)}-{max(sizes)} waypoints x {substeps} "
+          f"substeps, {repeats} repeats: compiled {spread(ms['compiled'])} ms, numpy {spread(ms['numpy'])} ms "
+          "median [p10-p90] (target <= 0.5 ms)")
+    q = np.concatenate([t.positions for t in trajectories] * (25_000 // sum(sizes) + 1))[:25_000]
+    asm = {"compiled": [], "numpy": []}
+    for _ in range(5):
+        for k in rng.permutation(list(asm)):
             t0 = time.perf_counter()
-            planner.coverer.cover(X)
-            cover.append((time.perf_counter() - t0) * 1e3)
-    print(f"path cover (compiled greedy): {spread(cover)} ms median [p10-p90] (target <= 0.2 ms)")
+            mc.assemble_waypoints(rb, q, home, compiled=k == "compiled")
+            asm[k].append((time.perf_counter() - t0) * 1e3)
+    print(f"assemble_waypoints, 25,000 waypoints, 5 repeats: compiled {spread(asm['compiled'])} ms, "
+          f"Python {spread(asm['numpy'])} ms median [p10-p90] (target <= 50 ms)")
 
 
 def main(argv=None) -> int:
@@ -99,6 +160,8 @@ def main(argv=None) -> int:
     ap.add_argument("--cases", type=int, default=30)
     ap.add_argument("--seed", type=int, default=10)
     ap.add_argument("--compiled-only", action="store_true")
+    ap.add_argument("--kernels-only", action="store_true",
+                    help="only the path cover and motion check sections (no plan timings)")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     seconds = kernels.warm_up()
@@ -106,7 +169,15 @@ def main(argv=None) -> int:
     modes = ["compiled"] if args.compiled_only else ["compiled", "numpy"]
     robot = Robot.from_yaml(args.robot)
     for r in args.redundancy:
-        bench_redundancy(robot, r, args.cases, args.seed, modes)
+        if args.kernels_only:
+            rb = robot.with_redundancy(r)
+            planner = RedundancyPlanner(rb, load_map(default_map(r), rb), PlannerSettings(time_budget=None))
+            rng = np.random.default_rng(args.seed + r)
+            print(f"\nr = {r}:")
+            bench_cover(planner, feasible_circles(planner, args.cases, rng), rng)
+        else:
+            bench_redundancy(robot, r, args.cases, args.seed, modes)
+    bench_motion_check(robot, min(args.cases, 10), args.seed)
     print(f"total {time.perf_counter() - t0:.0f} s")
     return 0
 

@@ -1,0 +1,309 @@
+"""The reconfiguration search: from the robot's state to (path start, q_r) without losing dexterity.
+
+A reconfiguration is a motion in c = (x, y, φ, λ₁, λ₂, λ₃) from where the robot is to the path's first
+pose with the planned λ. It must keep, along the whole continuous motion, every chain reachable and
+every λ_i in its stroke, the same working mode and the same sign of det A as at the start (no type-one
+or type-two singularity crossed) and the dexterity at least ``min_dexterity`` (and > 0).
+
+:func:`search` tries the straight lines first (together, actuators first, platform first), then
+RRT-Connect (Kuffner & LaValle 2000) with a greedy shortcut, within a wall-clock budget. Every edge
+is checked by dense sampling: steps ≤ ``spacing`` in the pose metric (x, y, L·φ) and in λ (Euclidean
+norms), the spacing of the trajectory's waypoints, which the downstream check of the executed motion
+(:mod:`~prrr_planner.core.motion_check`) samples finer still. The result is densified to the same
+spacing. With the compiled kernels (numba) an edge check walks the samples one at a time and stops
+at the first unsafe one; without them numpy checks all samples at once.
+
+Example
+-------
+>>> r = search(robot, home, np.zeros(3), goal_pose, plan.lambdas, spacing=0.005,
+...            min_dexterity=0.05, rng=0)                                   # doctest: +SKIP
+>>> r.success, r.method, r.poses.shape                                     # doctest: +SKIP
+(True, 'together', (61, 3))
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import kernels
+from .robot import Robot
+
+_STEP = 0.1              # RRT extension step in the metric (x, y, L·φ, λ), m
+_PHI_MARGIN = 0.6        # the search samples φ this far beyond the start's and goal's, rad
+_MIN_SEGMENTS = 10       # the straight line "together" has at least this many steps (as before)
+
+
+@dataclass(frozen=True)
+class Reconfiguration:
+    """Result of :func:`search`.
+
+    Attributes
+    ----------
+    poses : (n, 3) platform poses (x [m], y [m], φ [rad]) from the start to the goal; (0, 3) if none.
+    lambdas : (n, 3) prismatic positions λ, m; (0, 3) if none.
+    success : a safe motion was found.
+    method : 'together', 'actuators first', 'platform first' or 'search' ('' if none).
+    message : a summary, or why there is no motion.
+    elapsed_s : wall time, s.
+    search_s : wall time of the search after the straight lines failed, s (0 if not needed).
+    nodes : configurations in both RRT trees (0 if not needed).
+    """
+
+    poses: np.ndarray
+    lambdas: np.ndarray
+    success: bool
+    method: str
+    message: str
+    elapsed_s: float
+    search_s: float = 0.0
+    nodes: int = 0
+
+
+class _Edges:
+    """Safety of configurations and straight segments in c = (x, y, φ, λ) for one robot, side and bound."""
+
+    def __init__(self, robot: Robot, side: float, min_dexterity: float, spacing: float, compiled: bool):
+        self.robot, self.side, self.floor, self.spacing = robot, float(side), float(min_dexterity), float(spacing)
+        self.weights = np.array([1.0, 1.0, robot.config.characteristic_length, 1.0, 1.0, 1.0])
+        self.compiled = compiled
+        if compiled:
+            self.geo, self.scal = kernels.geometry(robot, side)
+            pj = robot.config.platform_joints
+            self.pj = tuple(float(v) for v in np.r_[pj[:, 0], pj[:, 1]])
+
+    def steps(self, a: np.ndarray, b: np.ndarray) -> int:
+        """Steps of a ↦ b so that each is ≤ spacing in (x, y, L·φ) and in λ (at least 1)."""
+        d = (b - a) * self.weights
+        span = max(math.sqrt(float(d[:3] @ d[:3])), math.sqrt(float(d[3:] @ d[3:])))
+        return max(int(math.ceil(span / self.spacing)), 1)
+
+    @staticmethod
+    def samples(a: np.ndarray, b: np.ndarray, n: int) -> np.ndarray:
+        """(n + 1, 6) samples a + (b - a)·k/n, k = 0..n (the compiled check's formula)."""
+        return a + (np.arange(n + 1) * (1.0 / n))[:, None] * (b - a)
+
+    def safe(self, c: np.ndarray) -> np.ndarray:
+        """Whether configurations (n, 6) are safe, (n,) bool; the numpy reference of the compiled check."""
+        st = self.robot.state(c[:, :3], c[:, 3:])
+        f, det = self.robot.dexterity_and_det_from_state(st)
+        ok = st.feasible & (f >= self.floor) & (f > 0.0)
+        if self.side != 0.0:
+            ok &= det * self.side > 0.0
+        return ok
+
+    def prefix(self, a: np.ndarray, b: np.ndarray, n: int | None = None) -> tuple[int, int]:
+        """(safe leading samples, steps n) of the segment a ↦ b; n + 1 safe samples: all of it."""
+        n = self.steps(a, b) if n is None else n
+        if self.compiled:
+            return kernels.segment_prefix(a, b, n, self.geo, self.scal, self.pj, self.floor), n
+        ok = self.safe(self.samples(a, b, n))
+        return (n + 1 if ok.all() else int(np.argmin(ok))), n
+
+    def densify(self, vertices: list[np.ndarray], min_segments: int = 1) -> np.ndarray:
+        """Samples (m, 6) of the polyline through ``vertices``, steps ≤ spacing, each vertex included."""
+        parts = []
+        for a, b in zip(vertices[:-1], vertices[1:]):
+            n = max(self.steps(a, b), min_segments)
+            parts.append(self.samples(a, b, n)[:-1])
+        parts.append(vertices[-1][None])
+        return np.vstack(parts)
+
+
+class _Tree:
+    """An RRT: configurations (capacity, 6) and their parents."""
+
+    def __init__(self, root: np.ndarray, weights: np.ndarray, capacity: int = 1024):
+        self.nodes = np.empty((capacity, 6))
+        self.parent = np.empty(capacity, dtype=np.int64)
+        self.nodes[0], self.parent[0], self.size = root, -1, 1
+        self.weights = weights
+
+    def nearest(self, c: np.ndarray) -> int:
+        d = (self.nodes[: self.size] - c) * self.weights
+        return int(np.argmin(np.einsum("ij,ij->i", d, d)))
+
+    def add(self, c: np.ndarray, parent: int) -> int:
+        if self.size == len(self.nodes):
+            self.nodes = np.vstack([self.nodes, np.empty_like(self.nodes)])
+            self.parent = np.r_[self.parent, np.empty_like(self.parent)]
+        self.nodes[self.size], self.parent[self.size] = c, parent
+        self.size += 1
+        return self.size - 1
+
+    def branch(self, i: int) -> list[np.ndarray]:
+        """Configurations from node i back to the root."""
+        out = []
+        while i >= 0:
+            out.append(self.nodes[i].copy())
+            i = int(self.parent[i])
+        return out
+
+
+def _refused(message: str, t0: float, search_s: float = 0.0, nodes: int = 0) -> Reconfiguration:
+    return Reconfiguration(np.zeros((0, 3)), np.zeros((0, 3)), False, "", message, time.perf_counter() - t0,
+                           search_s, nodes)
+
+
+def search(robot: Robot, start_pose, start_lambdas, goal_pose, goal_lambdas, *, spacing: float,
+           min_dexterity: float, time_budget: float = 0.05, rng=None, max_iterations: int | None = None,
+           compiled: bool = True) -> Reconfiguration:
+    """A safe motion from (start pose, start λ) to (goal pose, goal λ), or why there is none.
+
+    Parameters
+    ----------
+    robot : the robot.
+    start_pose, goal_pose : (3,) x, y [m], φ [rad]; the goal's φ is taken the short way round.
+    start_lambdas, goal_lambdas : (3,) λ, m.
+    spacing : largest step between samples in (x, y, L·φ) and in λ, m (the map's δ).
+    min_dexterity : lowest dexterity allowed anywhere along the motion (it is also kept > 0).
+    time_budget : wall-clock budget of the whole search, s (default 50 ms, the online budget).
+    rng : seed or ``numpy.random.Generator`` of the RRT's samples.
+    max_iterations : RRT iterations at most (None: the time budget alone); a seeded search that
+        ends by this rule, not by the clock, is reproducible on any machine.
+    compiled : check edges with the compiled kernel when numba is available.
+
+    Returns
+    -------
+    Reconfiguration
+        ``poses`` and ``lambdas`` (n, 3) with steps ≤ ``spacing``, first row the start, last the goal.
+    """
+    t0 = time.perf_counter()
+    if not spacing > 0:
+        raise ValueError(f"spacing must be > 0 m, got {spacing!r}")
+    p0, p1 = np.asarray(start_pose, float).reshape(3), np.asarray(goal_pose, float).reshape(3).copy()
+    l0, l1 = np.asarray(start_lambdas, float).reshape(3), np.asarray(goal_lambdas, float).reshape(3)
+    p1[2] = p0[2] + np.angle(np.exp(1j * (p1[2] - p0[2])))          # turn the short way
+    a, b = np.r_[p0, l0], np.r_[p1, l1]
+    side = float(robot.singularity_side(p0[None], l0)[0])
+    edges = _Edges(robot, side, min_dexterity, spacing, kernels.use_compiled(compiled))
+    ends = edges.safe(np.vstack([a, b]))
+    refusal = f"reconfiguration from the current state to the path start is not safe (min dexterity {min_dexterity}): "
+    if side == 0.0 or not ends[0]:
+        f = float(robot.dexterity(p0[None], l0)[0])
+        return _refused(refusal + f"the current state itself has dexterity {f:.4f} (unreachable, singular or "
+                                  "below the minimum)", t0)
+    if not ends[1]:
+        goal_side = float(robot.singularity_side(p1[None], l1)[0])
+        f = float(robot.dexterity(p1[None], l1)[0])
+        if goal_side == -side:
+            why = ("is across a type-two singularity from the robot (det A of the opposite sign): no continuous "
+                   "motion reaches it; plan with the robot's state (plan(poses, start))")
+        else:
+            why = f"has dexterity {f:.4f} (unreachable, singular or below the minimum)"
+        return _refused(refusal + f"the path start with the planned actuators {why}", t0)
+    # 1. Straight lines, in three orders.
+    corners = {"together": [a, b], "actuators first": [a, np.r_[p0, l1], b],
+               "platform first": [a, np.r_[p1, l0], b]}
+    worst = []
+    for name, vertices in corners.items():
+        bad = None
+        for u, v in zip(vertices[:-1], vertices[1:]):
+            n = max(edges.steps(u, v), _MIN_SEGMENTS if len(vertices) == 2 else 1)
+            k, _ = edges.prefix(u, v, n)
+            if k <= n:
+                bad = edges.samples(u, v, n)[k]
+                break
+        if bad is None:
+            c = edges.densify(vertices, _MIN_SEGMENTS if len(vertices) == 2 else 1)
+            return Reconfiguration(c[:, :3], c[:, 3:], True, name, name, time.perf_counter() - t0)
+        worst.append(f"{name}: {_why(robot, bad, side, min_dexterity)}")
+    # 2. RRT-Connect in (x, y, φ, λ), then a greedy shortcut.
+    t1 = time.perf_counter()
+    path, nodes = _rrt_connect(robot, edges, a, b, np.random.default_rng(rng), t0 + time_budget, max_iterations)
+    if path is None:
+        return _refused(refusal + "; ".join(worst) + "; no safe motion found by the search in "
+                        f"{(time.perf_counter() - t1) * 1e3:.1f} ms ({nodes} configurations)",
+                        t0, time.perf_counter() - t1, nodes)
+    path = _shortcut(edges, path, t0 + time_budget)
+    c = edges.densify(path)
+    if not edges.safe(c).all():                    # the compiled check disagrees at the bound (rounding)
+        return _refused("internal: the searched reconfiguration failed its final check", t0,
+                        time.perf_counter() - t1, nodes)
+    search_s = time.perf_counter() - t1
+    return Reconfiguration(c[:, :3], c[:, 3:], True, "search",
+                           f"search: {len(path) - 1} straight pieces, {nodes} configurations, "
+                           f"{search_s * 1e3:.1f} ms", time.perf_counter() - t0, search_s, nodes)
+
+
+def _why(robot: Robot, c: np.ndarray, side: float, min_dexterity: float) -> str:
+    """Why configuration c (6,) is not safe, in a few words."""
+    st = robot.state(c[None, :3], c[3:])
+    f, det = robot.dexterity_and_det_from_state(st)
+    if not st.feasible[0]:
+        return "unreachable pose"
+    if not det[0] * side > 0:
+        return "crosses a type-two singularity"
+    return f"dexterity {f[0]:.4f}"
+
+
+def _box(robot: Robot, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sampling box (lo, hi) (6,) of the RRT: workspace, φ around the ends, strokes of the free λ."""
+    cfg = robot.config
+    (x0, x1), (y0, y1) = cfg.workspace
+    lo = np.r_[x0, y0, min(a[2], b[2]) - _PHI_MARGIN, np.minimum(a[3:], b[3:])]
+    hi = np.r_[x1, y1, max(a[2], b[2]) + _PHI_MARGIN, np.maximum(a[3:], b[3:])]
+    for i in robot.free_actuators:
+        lo[3 + i], hi[3 + i] = cfg.stroke_min[i], cfg.stroke_max[i]
+    return lo, hi
+
+
+def _rrt_connect(robot: Robot, edges: _Edges, a: np.ndarray, b: np.ndarray, rng: np.random.Generator,
+                 deadline: float, max_iterations: int | None) -> tuple[list[np.ndarray] | None, int]:
+    """RRT-Connect from a to b: (vertices of a safe polyline a ↦ b, or None; configurations in the trees).
+
+    Each iteration extends one tree a step towards a random configuration (up to its last safe
+    sample), then connects the other tree to the new node along one straight segment (up to its last
+    safe sample); then the trees swap roles.
+    """
+    lo, hi = _box(robot, a, b)
+    w = edges.weights
+    trees = [_Tree(a, w), _Tree(b, w)]
+    iteration = 0
+    while (max_iterations is None or iteration < max_iterations) and time.perf_counter() < deadline:
+        iteration += 1
+        grow, other = trees[(iteration - 1) % 2], trees[iteration % 2]
+        target = lo + (hi - lo) * rng.random(6)
+        i = grow.nearest(target)
+        near = grow.nodes[i]
+        d = float(np.linalg.norm((target - near) * w))
+        if d > _STEP:
+            target = near + (target - near) * (_STEP / d)
+        k, n = edges.prefix(near, target)
+        if k <= 1:
+            continue
+        new = target if k == n + 1 else near + (target - near) * ((k - 1) * (1.0 / n))
+        j = grow.add(new, i)
+        m = other.nearest(new)
+        k, n = edges.prefix(other.nodes[m], new)
+        if k == n + 1:
+            to_new = grow.branch(j)[::-1]                   # grow's root ... new
+            from_new = other.branch(m)                      # other's node m ... other's root
+            path = to_new + from_new
+            if grow is trees[1]:
+                path = path[::-1]
+            return path, trees[0].size + trees[1].size
+        if k > 1:
+            start = other.nodes[m]
+            other.add(start + (new - start) * ((k - 1) * (1.0 / n)), m)
+    return None, trees[0].size + trees[1].size
+
+
+def _shortcut(edges: _Edges, path: list[np.ndarray], deadline: float) -> list[np.ndarray]:
+    """Greedy shortcut: from each kept vertex, the farthest later vertex a straight safe segment reaches."""
+    out = [path[0]]
+    i = 0
+    while i < len(path) - 1:
+        j = i + 1
+        if time.perf_counter() < deadline:
+            for cand in range(len(path) - 1, i + 1, -1):
+                k, n = edges.prefix(path[i], path[cand])
+                if k == n + 1:
+                    j = cand
+                    break
+        out.append(path[j])
+        i = j
+    return out

@@ -1,0 +1,162 @@
+"""The reconfiguration search (core/reconfiguration.py), its results executed and checked (no ROS)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import random_feasible
+
+from prrr_planner.core import kernels
+from prrr_planner.core.motion_check import check_motion
+from prrr_planner.core.reconfiguration import search
+from prrr_planner.core.trajectory import build_trajectory, reconfiguration
+
+SPACING, MIN_DEX = 0.005, 0.05
+# From home, the straight lines to this (pose, λ) all fall below the minimum dexterity (found by a
+# random search over goal configurations); a motion around exists.
+AROUND = (np.array([0.9616, 0.9295, 1.3052]), np.array([0.0898, 0.3023, -0.1624]))
+
+
+def home(robot):
+    pose = np.asarray(robot.config.home_pose, dtype=np.float64)
+    return pose, np.zeros(3), robot.inverse_kinematics(pose[None], np.zeros(3)).theta[0]
+
+
+def assert_safe(robot, r, start, goal, side):
+    """Steps ≤ spacing in (x, y, L·φ) and in λ, the ends exact, every sample safe by the numpy criterion."""
+    L = robot.config.characteristic_length
+    d = np.diff(np.hstack([r.poses, r.lambdas]), axis=0)
+    assert np.linalg.norm(d[:, :3] * [1, 1, L], axis=1).max() <= SPACING * (1 + 1e-9)
+    assert np.linalg.norm(d[:, 3:], axis=1).max() <= SPACING * (1 + 1e-9)
+    np.testing.assert_array_equal(np.r_[r.poses[0], r.lambdas[0]], np.r_[start[0], start[1]])
+    np.testing.assert_allclose(np.r_[r.poses[-1], r.lambdas[-1]], np.r_[goal[0], goal[1]], atol=1e-12)
+    st = robot.state(r.poses, r.lambdas)
+    f, det = robot.dexterity_and_det_from_state(st)
+    assert st.feasible.all() and f.min() >= MIN_DEX and np.all(np.sign(det) == side)
+
+
+def executed(robot, goal_pose, goal_lambdas, start, **kwargs):
+    """build_trajectory from ``start`` to a short path at the goal, then check_motion of the result."""
+    path = np.vstack([goal_pose, goal_pose + [0.003, 0.0, 0.0]])
+    res = build_trajectory(robot, path, goal_lambdas, start_pose=start[0], start_lambdas=start[1],
+                           start_theta=start[2], cartesian_speed=0.1, reconfiguration_speed=0.05,
+                           min_dexterity=MIN_DEX, spacing=SPACING, **kwargs)
+    assert res.success, res.message
+    check = check_motion(robot, res.trajectory, start_pose=start[0], min_dexterity=MIN_DEX, substeps=4)
+    return res, check
+
+
+def test_search_finds_a_safe_motion_where_the_straight_lines_fail(robot):
+    start = home(robot)
+    side = robot.singularity_side(start[0][None], start[1])[0]
+    straight = search(robot, start[0], start[1], *AROUND, spacing=SPACING, min_dexterity=MIN_DEX, max_iterations=0)
+    assert not straight.success
+    for order in ("together: dexterity 0.04", "actuators first: dexterity 0.04", "platform first: unreachable"):
+        assert order in straight.message
+    r = search(robot, start[0], start[1], *AROUND, spacing=SPACING, min_dexterity=MIN_DEX, time_budget=1.0, rng=0)
+    assert r.success and r.method == "search" and r.search_s > 0 and r.nodes > 2, r.message
+    assert_safe(robot, r, start, AROUND, side)
+    res, check = executed(robot, *AROUND, start, reconfiguration_budget=1.0, rng=0)
+    assert "reconfiguration (search:" in res.message
+    assert check.ok, check.reason
+    assert check.min_dexterity >= MIN_DEX
+
+
+def test_search_at_a_high_minimum_dexterity(robot):
+    """A minimum dexterity of 0.3: every straight order dips below it, RRT-Connect goes around (tens of nodes)."""
+    start = home(robot)
+    goal = (np.array([1.0757, 0.8648, 0.9501]), np.array([0.015, 0.5164, 0.161]))
+    kw = {"spacing": SPACING, "min_dexterity": 0.3}
+    assert not search(robot, start[0], start[1], *goal, max_iterations=0, **kw).success
+    r = search(robot, start[0], start[1], *goal, time_budget=1.0, rng=0, **kw)
+    assert r.success and r.method == "search", r.message
+    f = robot.dexterity(r.poses, r.lambdas)
+    assert f.min() >= 0.3
+
+
+def test_a_goal_across_a_singularity_is_refused_with_the_reason(robot, rng):
+    start = home(robot)
+    side = robot.singularity_side(start[0][None], start[1])[0]
+    poses, lams = random_feasible(robot, rng, 400, min_dexterity=0.1)
+    across = np.flatnonzero(robot.singularity_side(poses, lams) == -side)[0]
+    r = search(robot, start[0], start[1], poses[across], lams[across], spacing=SPACING, min_dexterity=MIN_DEX)
+    assert not r.success and len(r.poses) == 0 and r.nodes == 0
+    assert "across a type-two singularity from the robot" in r.message
+    assert r.elapsed_s < 0.05                            # told at once, not after the budget
+    p, lam, how = reconfiguration(robot, start[0], start[1], poses[across], lams[across], spacing=SPACING,
+                                  min_dexterity=MIN_DEX)
+    assert p.shape == (0, 3) and lam.shape == (0, 3) and "not safe (min dexterity 0.05)" in how
+
+
+def test_a_search_that_runs_out_says_what_it_tried(robot):
+    start = home(robot)
+    r = search(robot, start[0], start[1], *AROUND, spacing=SPACING, min_dexterity=MIN_DEX, max_iterations=0, rng=0)
+    assert not r.success
+    assert "together: dexterity" in r.message and "no safe motion found by the search" in r.message
+    # A minimum above what the goal offers: refused before any search.
+    f_goal = robot.dexterity(AROUND[0][None], AROUND[1])[0]
+    r = search(robot, start[0], start[1], *AROUND, spacing=SPACING, min_dexterity=f_goal + 0.01)
+    assert not r.success and "the path start with the planned actuators has dexterity" in r.message
+
+
+def test_the_search_is_reproducible_with_a_seed(robot):
+    start = home(robot)
+    kw = {"spacing": SPACING, "min_dexterity": MIN_DEX, "time_budget": 10.0, "max_iterations": 20_000}
+    a, b, c = (search(robot, start[0], start[1], *AROUND, rng=seed, **kw) for seed in (4, 4, 5))
+    assert a.success and b.success and c.success
+    np.testing.assert_array_equal(a.poses, b.poses)
+    np.testing.assert_array_equal(a.lambdas, b.lambdas)
+    assert a.nodes == b.nodes
+    assert a.nodes != c.nodes or not np.array_equal(a.poses, c.poses)   # the seed is used
+
+
+@pytest.mark.skipif(not kernels.available(), reason="numba is not installed")
+def test_numpy_edge_checks_give_the_same_search(robot):
+    start = home(robot)
+    kw = {"spacing": SPACING, "min_dexterity": MIN_DEX, "time_budget": 10.0, "max_iterations": 20_000, "rng": 1}
+    fast = search(robot, start[0], start[1], *AROUND, compiled=True, **kw)
+    slow = search(robot, start[0], start[1], *AROUND, compiled=False, **kw)
+    assert fast.success and slow.success and fast.nodes == slow.nodes
+    np.testing.assert_array_equal(fast.poses, slow.poses)
+
+
+def test_every_returned_reconfiguration_passes_check_motion(robot):
+    """Random goals on the robot's side: what the search returns, built and executed, is safe."""
+    start = home(robot)
+    side = robot.singularity_side(start[0][None], start[1])[0]
+    poses, lams = random_feasible(robot, np.random.default_rng(8), 600, min_dexterity=0.1, phi_range=1.2)
+    ok = robot.singularity_side(poses, lams) == side
+    goals = list(zip(poses[ok][:20], lams[ok][:20])) + [AROUND]
+    methods = []
+    for goal in goals:
+        r = search(robot, start[0], start[1], *goal, spacing=SPACING, min_dexterity=MIN_DEX, time_budget=1.0, rng=0)
+        if not r.success:
+            continue
+        methods.append(r.method)
+        assert_safe(robot, r, start, goal, side)
+        res, check = executed(robot, *goal, start, reconfiguration_budget=1.0, rng=0)
+        assert check.ok, (goal, r.method, check.reason)
+    assert len(methods) >= 15 and "together" in methods and "search" in methods
+
+
+def test_plan_motion_plans_on_the_robots_side(robot):
+    """A circle whose free optimum is across a singularity from home: plan_motion plans on home's side."""
+    from conftest import ROBOT_YAML, ROOT
+
+    from prrr_planner.core.motion import RobotState, motion_for_plan
+    from prrr_planner.core.paths import circle
+    from prrr_planner.core.planner import RedundancyPlanner
+    planner = RedundancyPlanner.from_files(ROBOT_YAML, ROOT / "config" / "maps" / "radius_map_r3.npz",
+                                           time_budget=None, seed=0, min_dexterity=MIN_DEX)
+    pose, lam, theta = home(robot)
+    start = RobotState(pose, np.r_[lam, theta])
+    path = circle((0.764, 0.291), 0.062, 60, phi=1.198)
+    free = planner.plan(path)
+    assert free.success and planner.robot.singularity_side(free.trajectory_points[:1], free.lambdas)[0] \
+        == -planner.start_side(start)
+    refused = motion_for_plan(planner, free, start)
+    assert not refused.success and "across a type-two singularity from the robot" in refused.message
+    m = planner.plan_motion(path, start)
+    assert m.success, m.message
+    np.testing.assert_array_equal(m.plan.q_r, planner.plan(path, start).q_r)
+    assert m.check.ok and m.check.min_dexterity >= MIN_DEX
