@@ -27,6 +27,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
+from prrr_planner.core.motion import RobotState  # noqa: E402
 from prrr_planner.core.paths import circle  # noqa: E402
 from prrr_planner.core.planner import RedundancyPlanner  # noqa: E402
 from prrr_planner.core.robot import Robot  # noqa: E402
@@ -116,7 +117,9 @@ def test_path_gives_actuators_and_trajectory_that_agree_with_the_core(system):
     before = time.time_ns()
     out = system.outcome(system.publish_path(path), timeout=30.0)
     assert out is not None and out["status"] == "ok", out
-    expected = core_planner().plan(path)
+    # The node plans on the robot's side of the singularities: the same call with the robot's state.
+    pose = independent_fk(ROBOT.config, here[None], ROBOT.config.home_pose)[0]
+    expected = core_planner().plan(path, RobotState(pose, here))
     assert expected.success
     js = system.inbox["actuators"].wait_for(lambda m: True, 5.0)
     assert list(js.name) == ["prismatic_1", "prismatic_2", "prismatic_3"]
@@ -515,9 +518,10 @@ def test_controller_restart_and_a_dead_controller(domain_id, tmp_path):
         out = client.outcome(client.publish_path(circle((0.6, 0.45), 0.05, 20)), timeout=30.0)
         assert out["status"] == "error" and "no joint states" in out["reason"], out
         with open(tmp_path / "controller2.log", "w") as log:
+            mark = client.mark()
             run.procs["controller"] = start_node("controller_node", "-r", "__ns:=/restart", domain_id=domain_id,
                                                  log=log)
-            assert client.wait_for_nodes(timeout=60.0)
+            assert client.wait_for_nodes(timeout=60.0, since=mark)     # statuses from after the restart
             home = joints_now(client)
             n_traj = len(client.inbox["trajectory"].messages)
             out = client.outcome(client.publish_path(circle((0.62, 0.47), 0.05, 20)), timeout=30.0)

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .jit import jit
+from .kernels import _inverse_condition
 from .robot import _MIN_DISTANCE, Robot
 from .trajectory import JointTrajectory
 
@@ -463,23 +464,7 @@ def _dexterity(ex, ey, a2, b, inv_l, feasible):
         c1 = v1 if i == 0 else c1 + v1
         if i == 0:
             det = r0[0] * x + r1[0] * y + r2[0] * z
-    c0 = det * det
-    # robot._inverse_condition_number, one scalar.
-    tiny = 1e-300
-    usable = c2 > 1e-100
-    s = 1.0 / (c2 if usable else 1.0)
-    c1 = c1 * (s * s)
-    c0 = c0 * (s * s * s)
-    rr = np.sqrt(_nanmax((1.0 / 3.0 - c1) * (1.0 / 3.0), 0.0))
-    q = c1 * (1.0 / 3.0) - c0 - 2.0 / 27.0
-    arg = _nanmin(_nanmax(-q / _nanmax(2.0 * rr * rr * rr, tiny), -1.0), 1.0)
-    lam_max = 1.0 / 3.0 + 2.0 * rr * np.cos(np.arccos(arg) * (1.0 / 3.0))
-    p = c0 / lam_max
-    total = (c1 - p) / lam_max
-    lam_mid = 0.5 * (total + np.sqrt(_nanmax(total * total - 4.0 * p, 0.0)))
-    lam_min = _nanmin(p / _nanmax(lam_mid, tiny), lam_mid)
-    ratio = np.sqrt(_nanmin(_nanmax(lam_min / lam_max, 0.0), 1.0))
-    return ratio if feasible and usable and math.isfinite(ratio) else 0.0
+    return _inverse_condition(c2, c1, det * det, feasible)
 
 
 @jit(nogil=True)

@@ -194,12 +194,14 @@ class PlannerClient:
                    and subs["pose"].get_publisher_count() >= 1 and subs["joint_states"].get_publisher_count() >= 1)
         return bool(ok)
 
-    def wait_for_nodes(self, planner: bool = True, controller: bool = True, timeout: float = 20.0) -> bool:
+    def wait_for_nodes(self, planner: bool = True, controller: bool = True, timeout: float = 20.0,
+                       since: int = 0) -> bool:
         """Wait until the nodes' endpoints and ours are matched both ways (DDS discovery takes seconds).
 
         Our own counts only prove that *we* discovered the nodes; a message sent before the other side
         has discovered us is lost (volatile topics). So this also waits for each node's 1 Hz status to
-        report, from its side, at least the peers this client and the other node bring.
+        report, from its side, at least the peers this client and the other node bring; ``since`` (a
+        :meth:`mark`) ignores statuses from before it, e.g. from before a node was restarted.
         """
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
@@ -219,7 +221,7 @@ class PlannerClient:
                                               "pose_subscribers": 1 + int(planner)}))
         for name, least in needs:
             if self.status(name, lambda v, least=least: _counts_reach(v, least),
-                            max(deadline - time.monotonic(), 0.0), 0) is None:
+                            max(deadline - time.monotonic(), 0.0), since) is None:
                 return False
         return True
 

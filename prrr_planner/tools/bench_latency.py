@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import tempfile
 from collections import Counter
@@ -21,6 +20,7 @@ from prrr_planner.core.map_file import load_map
 from prrr_planner.core.path_cover import PathCoverer
 from prrr_planner.core.paths import circle
 from prrr_planner.resources import default_map
+from prrr_planner.tools.ros_env import loopback_domain
 
 
 def feasible_circles(n: int, radius: float, rng: np.random.Generator) -> list[np.ndarray]:
@@ -50,9 +50,7 @@ def main(argv=None) -> int:
     ap.add_argument("--param", action="append", default=[], metavar="NAME:=VALUE", help="planner parameter")
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
     args = ap.parse_args(argv)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    domain = int(os.environ.get("ROS_DOMAIN_ID") or np.random.default_rng().integers(5, 95))
-    os.environ["ROS_DOMAIN_ID"] = str(domain)
+    domain = loopback_domain()
     from prrr_planner.nodes.client import running_nodes
     paths = feasible_circles(args.paths, args.radius, np.random.default_rng(args.seed))
     logdir = Path(tempfile.mkdtemp(prefix="prrr_latency_"))

@@ -7,7 +7,6 @@ printed are read back from the topics (diagnostics, joint states, end-effector p
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import tempfile
 import time
@@ -16,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from prrr_planner.core.paths import circle, figure_eight
+from prrr_planner.tools.ros_env import loopback_domain
 
 
 def main(argv=None) -> int:
@@ -24,10 +24,7 @@ def main(argv=None) -> int:
     ap.add_argument("--variant", default="c/m", help="planner variant (c/m)")
     ap.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: random 5..94)")
     args = ap.parse_args(argv)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    domain = args.domain_id if args.domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID") or
-                                                                    np.random.default_rng().integers(5, 95))
-    os.environ["ROS_DOMAIN_ID"] = str(domain)
+    domain = loopback_domain(args.domain_id)
     try:
         from prrr_planner.nodes.client import running_nodes
     except ImportError as exc:
