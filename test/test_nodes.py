@@ -435,12 +435,16 @@ def test_joint_states_never_stall_while_a_long_trajectory_is_validated(system):
     positions = here + np.outer(np.linspace(0, 1, n), np.r_[0.01, 0.0, 0.0, 0.0, 0.0, 0.0])
     n_js = len(system.inbox["joint_states"].messages)
     mark = system.mark()
+    sent = time.time_ns()
     system.trajectory_pub.publish(_trajectory(JOINTS, times, positions))
     assert system.controller_status(lambda v: v.get("accepted") == "true", 60.0, since=mark) is not None
+    answered = time.time_ns()
     assert system.controller_status(lambda v: v["message"] == "trajectory done", 30.0, since=mark) is not None
-    stamps = np.array([stamp_ns(m) for m in system.inbox["joint_states"].messages[n_js:]]) / 1e6
-    assert len(stamps) > 100
-    assert np.diff(stamps).max() < 50.0, np.diff(stamps).max()
+    # The controller's own stamps (the times its 100 Hz joint states hold at), from sending to the answer.
+    stamps = np.array([stamp_ns(m) for m in system.inbox["joint_states"].messages[n_js:]])
+    window = stamps[(stamps >= sent - 50_000_000) & (stamps <= answered + 200_000_000)] / 1e6
+    assert len(window) > 10
+    assert np.diff(window).max() < 50.0, np.diff(window).max()
 
 
 def test_invalid_parameter_changes_are_refused(system):

@@ -210,6 +210,7 @@ class ControllerNode(Node):
         if not check.ok:
             raise MessageError(check.reason)
         trajectory = CoreTrajectory(times, pos, vel, check.poses, 0, check.min_dexterity)
+        trajectory.sample(0.0)                 # build its spline here, not in the first tick of the execution
         with self._lock:
             now = self._now_ns()
             if start < now and not self.timeline.at_rest_after(now):

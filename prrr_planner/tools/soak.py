@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from prrr_planner.core.paths import circle
+from prrr_planner.tools.ros_env import loopback_domain
 
 GAP_LIMIT_S = 0.050            # issue 8: no gap over 50 ms in the 100 Hz joint_states
 ACCEPTANCE_TARGET = 0.999
@@ -165,10 +166,19 @@ class Soak:
                 elif key == "diagnostics":
                     self.subscriptions[key] = self.node.create_subscription(
                         kind, topic, lambda msg: soak._on_diagnostics(self, msg), qos)
+                elif key == "actuators":                 # counted, never kept
+                    self.subscriptions[key] = self.node.create_subscription(kind, topic, lambda _d: None, qos,
+                                                                            raw=True)
                 else:
                     super()._sub(kind, topic, key, qos)
 
         self.client = Client()
+        # PlannerClient also keeps every trajectory as CDR bytes (latency figures; not through _sub): in a
+        # long run that held ~25 MiB/min in this client, so the soak drops that subscription.
+        raw = self.client.subscriptions.pop("trajectory_raw", None)
+        if raw is not None:
+            self.client.node.destroy_subscription(raw)
+            self.client.inbox.pop("trajectory_raw", None)
 
     @property
     def controller(self):
@@ -530,7 +540,10 @@ def _first_after_restart(soak: Soak, sent: dict) -> list:
         after = sorted((v[2], key) for key, v in sent.items() if v[2] >= k["t_up"])
         if not after:
             continue
-        key = after[0][1]
+        # The first one that was planned (a superseded path says nothing about the restarted controller).
+        planned = [key for _, key in after
+                   if soak.outcomes.get(key) and soak.outcomes[key][0][1].get("status") != "superseded"]
+        key = planned[0] if planned else after[0][1]
         outs = soak.outcomes.get(key)
         if not outs:
             out.append({"path": key, "outcome": "missing"})
@@ -628,10 +641,7 @@ def main(argv=None) -> int:
     args.argv = list(sys.argv[1:] if argv is None else argv)
     if args.rate <= 0 or (args.duration is not None and args.duration <= 0) or args.paths < 1:
         ap.error("--rate, --duration and --paths must be positive")
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    domain = args.domain_id if args.domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID") or
-                                                                    np.random.default_rng().integers(60, 70))
-    os.environ["ROS_DOMAIN_ID"] = str(domain)
+    domain = loopback_domain(args.domain_id, 60, 70)
     try:
         import prrr_planner.nodes.client  # noqa: F401
     except ImportError as exc:
