@@ -18,7 +18,9 @@ import numpy as np
 
 from . import kernels
 from .fitness import PathObjective
-from .map_file import load_map
+from .map_file import load_any_map
+from .orientation_cover import OrientationCoverer
+from .orientation_map import OrientationMap
 from .path_cover import PathCoverer, resample_path
 from .radius_map import RadiusMap
 from .robot import Robot
@@ -157,7 +159,8 @@ class RedundancyPlanner:
         self.settings = settings
         usable = (coverer is not None and coverer.map is radius_map
                   and coverer.phi_tolerance == settings.phi_tolerance)
-        self.coverer = coverer if usable else PathCoverer(radius_map, settings.phi_tolerance)
+        kind = OrientationCoverer if isinstance(radius_map, OrientationMap) else PathCoverer
+        self.coverer = coverer if usable else kind(radius_map, settings.phi_tolerance)
 
     @classmethod
     def from_files(cls, robot_yaml, map_npz, **settings) -> RedundancyPlanner:
@@ -166,9 +169,9 @@ class RedundancyPlanner:
         ``settings`` are :class:`PlannerSettings` fields, e.g. ``variant='c/m', seed=1, time_budget=0.05``.
         """
         robot = Robot.from_yaml(robot_yaml)
-        radius_map = load_map(map_npz, robot_yaml=str(robot_yaml))
+        radius_map = load_any_map(map_npz, robot_yaml=str(robot_yaml))
         robot = robot.with_redundancy(radius_map.redundancy)
-        radius_map = load_map(map_npz, robot, robot_yaml=str(robot_yaml))
+        radius_map = load_any_map(map_npz, robot, robot_yaml=str(robot_yaml))
         return cls(robot, radius_map, PlannerSettings(**settings))
 
     def with_settings(self, **changes) -> RedundancyPlanner:
@@ -272,7 +275,8 @@ class RedundancyPlanner:
         if variant.reduced_points:
             cover = self.coverer.cover(X)
             points = cover.optimization_points
-            radii = np.where(cover.from_map, self.coverer.radius_at(points[:, :2]), 0.0)
+            query = points if isinstance(self.map, OrientationMap) else points[:, :2]
+            radii = np.where(cover.from_map, self.coverer.radius_at(query), 0.0)
         else:
             points, radii = X, np.zeros(len(X))
         budget = None if s.time_budget is None else max(s.time_budget - (time.perf_counter() - start), 1e-4)

@@ -37,7 +37,7 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from prrr_planner.core import jit, kernels, motion_check
-from prrr_planner.core.map_file import load_map
+from prrr_planner.core.map_file import load_any_map
 from prrr_planner.core.motion import MotionSettings, RobotState, motion_for_plan
 from prrr_planner.core.planner import Plan, PlannerSettings, RedundancyPlanner
 from prrr_planner.core.robot import Robot
@@ -206,7 +206,7 @@ class PlannerNode(Node):
         try:
             robot = Robot.from_yaml(robot_yaml)
             map_file = values["map_file"] or str(default_map(robot.redundancy))
-            return robot, load_map(map_file, robot, robot_yaml=robot_yaml), map_file
+            return robot, load_any_map(map_file, robot, robot_yaml=robot_yaml), map_file
         except ValueError as exc:
             raise StartupError(str(exc)) from None
 

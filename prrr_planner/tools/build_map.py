@@ -6,11 +6,13 @@ import argparse
 import resource
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-from prrr_planner.core.map_file import save_map
+from prrr_planner.core.map_file import save_map, save_orientation_map
+from prrr_planner.core.orientation_map import OrientationMapSettings, build_orientation_map
 from prrr_planner.core.radius_map import RadiusMapSettings, build_radius_map
 from prrr_planner.core.robot import Robot
 from prrr_planner.resources import default_map, default_robot_yaml
@@ -27,6 +29,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--phi0", type=float, default=0.0, help="platform orientation of the grid, rad (0)")
     p.add_argument("--max-radius", type=float, default=0.05, help="largest disc radius, m (0.05)")
     p.add_argument("--out", default=None, help="output .npz (default: config/maps/radius_map_r<r>.npz)")
+    p.add_argument("--orientation", nargs="*", type=float, default=None, metavar="RANGE STEP",
+                   help="build a map over (x, y, phi) instead: slices every STEP rad over phi0 +- RANGE rad "
+                        "(default 1.2 0.0349 = 2 deg); default output config/maps/orientation_map_r<r>.npz")
+    p.add_argument("--workers", type=int, default=None, help="processes for --orientation (default: all cores)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
@@ -56,6 +62,8 @@ def main(argv=None) -> int:
     except ValueError as exc:
         print(f"build_map: {exc}", file=sys.stderr)
         return 2
+    if args.orientation is not None:
+        return build_orientation(args, robot)
     out = args.out or str(default_map(robot.redundancy))
     bars: dict[str, tqdm] = {}
 
@@ -78,6 +86,48 @@ def main(argv=None) -> int:
     print(f"map for r = {robot.redundancy} (free actuators {[i + 1 for i in robot.free_actuators]}), "
           f"epsilon = {settings.epsilon}, N_q = {settings.samples}, seed = {settings.seed} -> {out}")
     print(summary(m, wall))
+    return 0
+
+
+def build_orientation(args, robot) -> int:
+    """--orientation: Alg. 1 over (x, y, phi) in parallel over slices, with a tqdm bar per stage."""
+    values = args.orientation or [1.2, float(np.deg2rad(2.0))]
+    if len(values) != 2:
+        print("build_map: --orientation takes RANGE STEP (rad) or nothing for 1.2 0.0349", file=sys.stderr)
+        return 2
+    try:
+        settings = OrientationMapSettings(delta=args.delta, phi_step=values[1], phi_range=values[0], phi0=args.phi0,
+                                          epsilon=args.epsilon, samples=args.samples, seed=args.seed,
+                                          max_radius=args.max_radius)
+    except ValueError as exc:
+        print(f"build_map: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out or Path(default_map(robot.redundancy)).with_name(f"orientation_map_r{robot.redundancy}.npz"))
+    bars: dict[str, tqdm] = {}
+
+    def progress(stage: str, done: int, total: int) -> None:
+        if args.quiet:
+            return
+        bar = bars.get(stage)
+        if bar is None:
+            bar = bars[stage] = tqdm(total=total, desc=f"{stage:9s}", unit="slice", leave=True)
+        bar.n = done
+        bar.refresh()
+
+    t0 = time.perf_counter()
+    m = build_orientation_map(robot, settings, workers=args.workers, progress=progress)
+    wall = time.perf_counter() - t0
+    for bar in bars.values():
+        bar.close()
+    save_orientation_map(out, m)
+    rho = m.radius[m.domain]
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    print(f"orientation map for r = {robot.redundancy}: {m.phi.size} slices {m.phi[0]:.4f} .. {m.phi[-1]:.4f} rad "
+          f"(step {m.phi_step:.5f} rad), {m.x.size} x {m.y.size} grid, delta = {m.delta} m -> {out}")
+    print(f"domain: {int(m.domain.sum())} of {m.domain.size} grid points; radius median {np.median(rho):.4f} m, "
+          f"max {rho.max():.4f} m; zero radius at {np.mean(rho == 0):.1%} of the domain")
+    print(f"wall time: {wall:.1f} s, file size {out.stat().st_size / 1e6:.1f} MB, peak memory (RSS, this "
+          f"process): {peak:.0f} MiB")
     return 0
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from prrr_planner.core.map_file import load_map
+from prrr_planner.core.map_file import load_map, load_orientation_map, map_kind
 from prrr_planner.resources import default_map
 
 
@@ -56,6 +56,26 @@ def plot_cover(m, out: Path) -> Path:
     return out
 
 
+def plot_orientation(m, out: Path, phis=(-0.8, -0.4, 0.0, 0.4, 0.8)) -> Path:
+    """Fig. 4 for an orientation map: ρ_o over (x, y) at several slices φ (nearest slice shown)."""
+    plt = _pyplot()
+    ks = sorted({int(np.argmin(np.abs(m.phi - p))) for p in phis})
+    fig, axes = plt.subplots(1, len(ks), figsize=(3.3 * len(ks), 3.6), constrained_layout=True, squeeze=False)
+    vmax = float(m.radius.max(initial=0.0)) or 1.0
+    mesh = None
+    for ax, k in zip(axes[0], ks):
+        shown = np.where(m.domain[k], m.radius[k], np.nan)
+        mesh = ax.pcolormesh(m.x, m.y, shown.T, shading="nearest", cmap="viridis", vmin=0, vmax=vmax)
+        ax.set(xlabel="x [m]", aspect="equal", title=f"φ = {m.phi[k]:+.3f} rad")
+    axes[0][0].set_ylabel("y [m]")
+    fig.colorbar(mesh, ax=axes[0].tolist(), label="ρ_o in (x, y, L·φ) [m]", shrink=0.8)
+    fig.suptitle(f"Orientation radius map, r = {m.redundancy}, δ = {m.delta} m, Δφ = {np.rad2deg(m.phi_step):.1f}°, "
+                 f"ε = {m.epsilon}")
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="plot_map", description=__doc__)
     p.add_argument("map", nargs="?", default=None, help="map .npz (default: shipped r = 3 map)")
@@ -63,12 +83,16 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     path = args.map or str(default_map(3))
     try:
-        m = load_map(path)
+        orientation = map_kind(path) == "orientation_map"
+        m = load_orientation_map(path) if orientation else load_map(path)
     except ValueError as exc:
         print(f"plot_map: {exc}", file=sys.stderr)
         return 2
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    if orientation:
+        print(f"wrote {plot_orientation(m, out / f'orientation_map_r{m.redundancy}.png')}")
+        return 0
     for f in (plot_radius(m, out / f"radius_map_r{m.redundancy}.png"),
               plot_cover(m, out / f"cover_r{m.redundancy}.png")):
         print(f"wrote {f}")
