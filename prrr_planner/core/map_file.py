@@ -51,17 +51,21 @@ def rebuild_command(meta: dict | None, path, robot_yaml: str = "config/robot.yam
 
 def save_map(path, radius_map: RadiusMap) -> Path:
     """Write ``radius_map`` to ``path`` (compressed npz), stamping version and build time."""
+    return _write(path, radius_map.meta, {"format_version": FORMAT_VERSION},
+                  x=np.asarray(radius_map.x, np.float64), y=np.asarray(radius_map.y, np.float64),
+                  radius=np.asarray(radius_map.radius, np.float64), domain=np.asarray(radius_map.domain, bool),
+                  cover=np.asarray(radius_map.cover, np.int64).reshape(-1, 2))
+
+
+def _write(path, meta: dict, stamp: dict, **arrays) -> Path:
+    """Write ``arrays`` and ``meta`` (JSON, with ``stamp``, the package version and build time) as npz."""
     path = Path(path)
-    meta = dict(radius_map.meta)
+    meta = dict(meta)
     meta.setdefault("build_time", time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
-    meta.update(format_version=FORMAT_VERSION, package_version=PACKAGE_VERSION)
+    meta.update(stamp, package_version=PACKAGE_VERSION)
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "wb") as fh:
-        np.savez_compressed(
-            fh, x=np.asarray(radius_map.x, np.float64), y=np.asarray(radius_map.y, np.float64),
-            radius=np.asarray(radius_map.radius, np.float64), domain=np.asarray(radius_map.domain, bool),
-            cover=np.asarray(radius_map.cover, np.int64).reshape(-1, 2),
-            meta=np.array(json.dumps(meta, sort_keys=True)))
+        np.savez_compressed(fh, **arrays, meta=np.array(json.dumps(meta, sort_keys=True)))
     return path
 
 
@@ -200,18 +204,10 @@ def save_orientation_map(path, orientation_map: OrientationMap) -> Path:
     ``radius`` (nφ, nx, ny) float64 m, ``domain`` (nφ, nx, ny) bool, ``meta`` 0-d unicode JSON (kind
     'orientation_map', criterion name and version, and the provenance of :func:`orientation_meta`).
     """
-    path = Path(path)
-    meta = dict(orientation_map.meta)
-    meta.setdefault("build_time", time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))
-    meta.update(kind=ORIENTATION_KIND, format_version=ORIENTATION_FORMAT_VERSION, package_version=PACKAGE_VERSION)
-    path.parent.mkdir(parents=True, exist_ok=True)
     m = orientation_map
-    with open(path, "wb") as fh:
-        np.savez_compressed(
-            fh, x=np.asarray(m.x, np.float64), y=np.asarray(m.y, np.float64), phi=np.asarray(m.phi, np.float64),
-            radius=np.asarray(m.radius, np.float64), domain=np.asarray(m.domain, bool),
-            meta=np.array(json.dumps(meta, sort_keys=True)))
-    return path
+    return _write(path, m.meta, {"kind": ORIENTATION_KIND, "format_version": ORIENTATION_FORMAT_VERSION},
+                  x=np.asarray(m.x, np.float64), y=np.asarray(m.y, np.float64), phi=np.asarray(m.phi, np.float64),
+                  radius=np.asarray(m.radius, np.float64), domain=np.asarray(m.domain, bool))
 
 
 def load_orientation_map(path, robot: Robot | None = None, *, robot_yaml: str = "config/robot.yaml",

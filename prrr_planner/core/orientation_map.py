@@ -27,7 +27,7 @@ import numpy as np
 
 from .grid import grid_axis
 from .jit import jit
-from .radius_map import criterion_grid, feasible_grid, sample_actuators
+from .radius_map import MapMeta, criterion_grid, feasible_grid, sample_actuators
 from .robot import Robot
 
 KIND = "orientation_map"
@@ -76,7 +76,7 @@ class OrientationMapSettings:
 
 
 @dataclass(frozen=True, eq=False)
-class OrientationMap:
+class OrientationMap(MapMeta):
     """The radius map over (x, y, φ), the public contract of orientation map files.
 
     Attributes
@@ -95,20 +95,8 @@ class OrientationMap:
     meta: dict
 
     @property
-    def delta(self) -> float:
-        return float(self.meta["delta"])
-
-    @property
     def phi_step(self) -> float:
         return float(self.meta["phi_step"])
-
-    @property
-    def epsilon(self) -> float:
-        return float(self.meta["epsilon"])
-
-    @property
-    def redundancy(self) -> int:
-        return int(self.meta["redundancy"])
 
     @property
     def characteristic_length(self) -> float:

@@ -51,8 +51,26 @@ class RadiusMapSettings:
                 raise ValueError(f"RadiusMapSettings: {message}")
 
 
+class MapMeta:
+    """What every map kind reads from its recorded ``meta``: grid spacing, ε and the redundancy r."""
+
+    meta: dict
+
+    @property
+    def delta(self) -> float:
+        return float(self.meta["delta"])
+
+    @property
+    def epsilon(self) -> float:
+        return float(self.meta["epsilon"])
+
+    @property
+    def redundancy(self) -> int:
+        return int(self.meta["redundancy"])
+
+
 @dataclass(frozen=True, eq=False)
-class RadiusMap:
+class RadiusMap(MapMeta):
     """The radius map and the workspace cover (Alg. 2), the public contract of map files.
 
     Attributes
@@ -72,20 +90,8 @@ class RadiusMap:
     meta: dict
 
     @property
-    def delta(self) -> float:
-        return float(self.meta["delta"])
-
-    @property
     def phi0(self) -> float:
         return float(self.meta["phi0"])
-
-    @property
-    def epsilon(self) -> float:
-        return float(self.meta["epsilon"])
-
-    @property
-    def redundancy(self) -> int:
-        return int(self.meta["redundancy"])
 
     def points(self, index: np.ndarray) -> np.ndarray:
         """Grid coordinates (K, 2) in m of grid indices (K, 2)."""
