@@ -43,6 +43,7 @@ setup(
             "bench_criterion = prrr_planner.tools.bench_criterion:main",
             "bench_messages = prrr_planner.tools.bench_messages:main",
             "bench_plan = prrr_planner.tools.bench_plan:main",
+            "bench_reach = prrr_planner.tools.bench_reach:main",
             "soak = prrr_planner.tools.soak:main",
         ],
     },
