@@ -154,7 +154,8 @@ def bench_motion_check(robot: Robot, cases: int, seed: int, substeps: int = 4, r
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(prog="bench_plan", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--robot", default=str(default_robot_yaml()))
     ap.add_argument("--redundancy", type=int, nargs="+", default=[3])
     ap.add_argument("--cases", type=int, default=30)

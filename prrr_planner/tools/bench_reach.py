@@ -67,7 +67,7 @@ def rotated_circles(planner: RedundancyPlanner, n: int, rng: np.random.Generator
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="bench_reach", description=__doc__.splitlines()[0])
     parser.add_argument("--cases", type=int, default=60)
     parser.add_argument("--seed", type=int, default=0, help="seed of the circles")
     parser.add_argument("--redundancy", type=int, default=3)
