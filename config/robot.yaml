@@ -1,5 +1,5 @@
 # Geometry of the kinematically redundant 3(P)RRR planar parallel robot: Table I of
-# Niemann et al., AIM 2013 (signs and strokes as in ../shared/DESIGN.md §1).
+# Niemann et al., AIM 2013 (signs and strokes as in the paper's Fig. 1 and Table I).
 # Units: m and degrees (angles below are the only degree values; everything else is SI).
 # Numbers only: this file is read with yaml.safe_load and validated by Robot.from_yaml.
 robot:

@@ -1,4 +1,4 @@
-"""Alg. 1 over (x, y, φ): the orientation radius map (DESIGN.md §9, issue 11 item 3).
+"""Alg. 1 over (x, y, φ): the orientation radius map (the paper defines A(o) in any dimension).
 
 The 2-D map of :mod:`.radius_map` holds for one platform orientation φ₀ only. Here φ is a third grid
 axis: slices every Δφ over ``φ₀ ± phi_range``, and neighbourhoods are balls in the metric

@@ -1,4 +1,4 @@
-"""Alg. 1 of the paper: the radius map ρ_o over a workspace grid (DESIGN.md §3).
+"""Alg. 1 of the paper: the radius map ρ_o over a workspace grid (Sec. III-A).
 
 For every grid point o, ρ_o is the largest radius whose grid disc C(o, ρ) keeps the criterion within
 ε of f(o, q) for every sampled actuator setting q ∈ Q_r. The criterion is computed once per sample

@@ -1,6 +1,6 @@
 """Kinematics and dexterity criterion of the 3(P)RRR planar parallel robot.
 
-Three chains G_i-M_i-P_i connect the base to a triangular platform (DESIGN.md §1). The base joint
+Three chains G_i-M_i-P_i connect the base to a triangular platform (the paper's Sec. II, Fig. 1). The base joint
 G_i slides on a rail, G_i(λ_i) = G_i⁰ + λ_i u_i; the active revolute joint at G_i has angle θ_i.
 Everything here is vectorised over poses and actuator settings: inputs broadcast as ``(..., 3)``.
 
@@ -177,7 +177,7 @@ def _as_batch(name: str, value, shape_hint: str) -> np.ndarray:
 class Robot:
     """The 3(P)RRR robot: geometry (Table I) plus the redundancy r in use.
 
-    Build it with :meth:`from_yaml` or ``Robot(RobotConfig)``; see DESIGN.md §1 for the model.
+    Build it with :meth:`from_yaml` or ``Robot(RobotConfig)``; the model is the paper's Sec. II.
     """
 
     config: RobotConfig

@@ -4,7 +4,7 @@
 :func:`best_informants`, :func:`move`, :func:`confine`, :func:`accept` (FE accounting, personal bests)
 and :func:`stop_rule` — which ``core/kernels.py`` compiles step for step, in the same order of draws.
 
-Follows the reference C code ``standard_pso_2011_c/PSO.c`` (DESIGN.md §6): adaptive random
+Follows the reference C code ``standard_pso_2011_c/PSO.c``: adaptive random
 topology, hypersphere sampling around the centre of gravity G of x, p' and l', confinement by
 clamping with v ← -v/2, strict improvement of personal bests. One deliberate difference: the swarm
 moves synchronously (all particles use the bests of the previous iteration), which lets numpy
