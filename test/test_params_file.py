@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import os
-import random
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -31,7 +31,7 @@ EDITS = {"prrr_planner": {"swarm_size": 23, "time_budget_ms": 40.0},
 @pytest.fixture(scope="module")
 def domain_id() -> int:
     # scripts/test.sh sets a distinct ROS_DOMAIN_ID per run; alone, pick one so parallel runs never meet.
-    return int(os.environ.get("ROS_DOMAIN_ID") or random.randint(5, 94))
+    return int(os.environ.get("ROS_DOMAIN_ID") or np.random.default_rng().integers(5, 95))
 
 
 def _edited_params_file(path: Path) -> dict:
