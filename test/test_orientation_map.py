@@ -23,6 +23,7 @@ from prrr_planner.core.map_file import (
 from prrr_planner.core.orientation_cover import OrientationCoverer
 from prrr_planner.core.orientation_map import (
     OrientationMapSettings,
+    ball_incidence,
     ball_offsets,
     build_orientation_map,
     phi_axis,
@@ -153,6 +154,51 @@ def test_file_round_trip_kind_and_refusals(robot, small, tmp_path):
         load_orientation_map(flat_path, robot)
 
 
+def test_cover_round_trip_and_version_1_files_are_refused(robot, small, tmp_path):
+    path = save_orientation_map(tmp_path / "o.npz", small)
+    m = load_orientation_map(path, robot)
+    np.testing.assert_array_equal(m.cover, small.cover)
+    assert m.cover.dtype == np.int64 and m.cover.shape[1] == 3
+    with np.load(path, allow_pickle=False) as data:
+        arrays = {k: data[k] for k in data.files if k != "cover"}
+    meta = json.loads(str(arrays["meta"]))
+    np.savez(path, **{**arrays, "meta": np.array(json.dumps({**meta, "format_version": 1}))})
+    with pytest.raises(MapFileError, match=r"format version 1, .*version 2; rebuild it with: .*--orientation"):
+        load_orientation_map(path, robot)
+
+
+def _grid_distances(m, a, b):
+    """Distances in (x, y, L·φ) between grid points a (K, 3) and b (M, 3) = (iφ, ix, iy), m."""
+    pa, pb = m.points(a), m.points(b)
+    w = np.array([1.0, 1.0, m.characteristic_length])
+    return np.linalg.norm((pa[:, None, :] - pb[None, :, :]) * w, axis=-1)
+
+
+def test_ball_cover_covers_every_domain_point_by_brute_force(small):
+    m = small
+    dom = np.argwhere(m.domain)
+    assert m.cover.shape[1] == 3 and len(m.cover) > 0
+    assert np.all(m.domain[tuple(m.cover.T)])
+    assert len(np.unique(m.cover, axis=0)) == len(m.cover)
+    assert np.any(m.radius[tuple(m.cover.T)] > 0) and len(m.cover) < len(dom)
+    d = _grid_distances(m, m.cover, dom)                            # (K, n)
+    rho = m.radius[tuple(m.cover.T)]
+    assert np.all((d <= rho[:, None] + 1e-9).any(axis=0))
+
+
+def test_ball_incidence_is_brute_force_and_greedy_equals_plain(small):
+    m = small
+    h = m.characteristic_length * m.phi_step
+    inc, flat = ball_incidence(m.radius, m.domain, m.delta, h)
+    dom = np.argwhere(m.domain)
+    np.testing.assert_array_equal(np.unravel_index(flat, m.domain.shape), dom.T)
+    d = _grid_distances(m, dom, dom)
+    expected = d <= m.radius[tuple(dom.T)][:, None] + 1e-9
+    np.testing.assert_array_equal(inc.toarray(), expected)
+    plain = greedy_cover_plain(sp.csr_matrix(expected)).chosen
+    np.testing.assert_array_equal(m.cover, dom[plain])
+
+
 def brute_force_cover(m, X):
     """Sec. III-B in (x, y, L·φ) by enumeration: every domain ball against every eligible point."""
     L, M = m.characteristic_length, len(X)
@@ -219,3 +265,40 @@ def test_planner_picks_the_orientation_coverer(robot, small):
     assert plan.success, plan.message
     assert len(plan.optimization_points) < len(plan.trajectory_points)
     assert np.all(plan.optimization_radii[:1] >= 0)
+
+
+def _random_rotating_path(rng, m, n):
+    """A random smooth path inside the map's box that turns through (and beyond) its φ range."""
+    t = np.linspace(0, 2 * np.pi, n)
+    lo, hi = np.array([m.x[0], m.y[0]]), np.array([m.x[-1], m.y[-1]])
+    c = rng.uniform(lo + 0.25 * (hi - lo), hi - 0.25 * (hi - lo))
+    a = rng.uniform(0.02, 0.2 * (hi - lo).min(), 2)
+    X = np.column_stack([c[0] + a[0] * np.cos(t), c[1] + a[1] * np.sin(rng.integers(1, 3) * t),
+                         rng.uniform(0.3, 1.5) * np.sin(t + rng.uniform(0, 2 * np.pi)) + rng.uniform(-0.3, 0.3)])
+    X[rng.integers(0, n, 2), 2] += 2 * np.pi                 # whole turns further: the same slices
+    return X
+
+
+@pytest.mark.parametrize("source", ["small", "file"])
+def test_compiled_cover_equals_numpy_cover(robot, small, source):
+    pytest.importorskip("numba")
+    if source == "small":
+        m = small
+    else:
+        try:
+            m = load_orientation_map("config/maps/orientation_map_r3.npz", robot.with_redundancy(3))
+        except MapFileError as exc:
+            pytest.skip(str(exc))
+    coverer = OrientationCoverer(m)
+    assert coverer._compiled
+    rng = np.random.default_rng(7)
+    for n in (0, 1, 37, 201, 1500):
+        X = _random_rotating_path(rng, m, n) if n else np.zeros((0, 3))
+        if n > 3:
+            X[1] = [m.x[0] - 1.0, m.y[0], 0.0]               # off the grid
+            X[2, 2] = np.nan
+        got, ref = coverer.cover(X), coverer.cover_numpy(X)
+        np.testing.assert_array_equal(got.optimization_points, ref.optimization_points)
+        np.testing.assert_array_equal(got.covered_by, ref.covered_by)
+        np.testing.assert_array_equal(got.from_map, ref.from_map)
+        assert np.all(coverer._slot == -1)

@@ -22,8 +22,8 @@ from .robot import Robot
 
 RADIUS_KIND = "radius_map"          # 2-D maps written before kinds existed have no 'kind': this one
 FORMAT_VERSION = 1
-ORIENTATION_FORMAT_VERSION = 1
-_ORIENTATION_ARRAYS = ("x", "y", "phi", "radius", "domain", "meta")
+ORIENTATION_FORMAT_VERSION = 2        # 2: adds the ball cover (Alg. 2 over (x, y, φ))
+_ORIENTATION_ARRAYS = ("x", "y", "phi", "radius", "domain", "cover", "meta")
 PACKAGE_VERSION = "0.1.0"
 _ARRAYS = ("x", "y", "radius", "domain", "cover", "meta")
 
@@ -200,14 +200,16 @@ def map_kind(path) -> str:
 def save_orientation_map(path, orientation_map: OrientationMap) -> Path:
     """Write an :class:`OrientationMap` to ``path`` (compressed npz), stamping kind, versions and build time.
 
-    Layout (orientation format version 1): ``x`` (nx,), ``y`` (ny,) float64 m, ``phi`` (nφ,) float64 rad,
-    ``radius`` (nφ, nx, ny) float64 m, ``domain`` (nφ, nx, ny) bool, ``meta`` 0-d unicode JSON (kind
+    Layout (orientation format version 2): ``x`` (nx,), ``y`` (ny,) float64 m, ``phi`` (nφ,) float64 rad,
+    ``radius`` (nφ, nx, ny) float64 m, ``domain`` (nφ, nx, ny) bool, ``cover`` (K, 3) int64 grid indices
+    (iφ, ix, iy) of the ball cover (version 1 files lack it), ``meta`` 0-d unicode JSON (kind
     'orientation_map', criterion name and version, and the provenance of :func:`orientation_meta`).
     """
     m = orientation_map
     return _write(path, m.meta, {"kind": ORIENTATION_KIND, "format_version": ORIENTATION_FORMAT_VERSION},
                   x=np.asarray(m.x, np.float64), y=np.asarray(m.y, np.float64), phi=np.asarray(m.phi, np.float64),
-                  radius=np.asarray(m.radius, np.float64), domain=np.asarray(m.domain, bool))
+                  radius=np.asarray(m.radius, np.float64), domain=np.asarray(m.domain, bool),
+                  cover=np.asarray(m.cover, np.int64).reshape(-1, 3))
 
 
 def load_orientation_map(path, robot: Robot | None = None, *, robot_yaml: str = "config/robot.yaml",
@@ -237,6 +239,10 @@ def load_orientation_map(path, robot: Robot | None = None, *, robot_yaml: str = 
         with np.load(path, allow_pickle=False) as data:
             missing = [k for k in _ORIENTATION_ARRAYS if k not in data.files]
             if missing:
+                peek = _peek_meta(data)
+                if peek.get("kind") == ORIENTATION_KIND and peek.get("format_version") != ORIENTATION_FORMAT_VERSION:
+                    fail(f"format version {peek.get('format_version')!r}, this package reads orientation format "
+                         f"version {ORIENTATION_FORMAT_VERSION}", peek)
                 fail(f"missing arrays {missing} (kind {_peek_kind(data) or RADIUS_KIND!r})")
             arrays = {k: data[k] for k in _ORIENTATION_ARRAYS}
     except FileNotFoundError:
@@ -259,7 +265,7 @@ def load_orientation_map(path, robot: Robot | None = None, *, robot_yaml: str = 
     if (meta["criterion"], meta["criterion_version"]) != (CRITERION, CRITERION_VERSION):
         fail(f"it is stale: built by criterion {meta['criterion']!r} version {meta['criterion_version']!r}, this "
              f"package computes {CRITERION!r} version {CRITERION_VERSION}", meta)
-    x, y, phi, radius, domain = (arrays[k] for k in _ORIENTATION_ARRAYS[:5])
+    x, y, phi, radius, domain, cover = (arrays[k] for k in _ORIENTATION_ARRAYS[:6])
     shape = (phi.size, x.size, y.size)
     checks = [
         (x.dtype == np.float64 and x.ndim == 1 and x.size >= 2, "'x' must be float64 (nx,) with nx >= 2"),
@@ -267,6 +273,7 @@ def load_orientation_map(path, robot: Robot | None = None, *, robot_yaml: str = 
         (phi.dtype == np.float64 and phi.ndim == 1 and phi.size >= 1, "'phi' must be float64 (nphi,)"),
         (radius.dtype == np.float64 and radius.shape == shape, "'radius' must be float64 (nphi, nx, ny)"),
         (domain.dtype == bool and domain.shape == shape, "'domain' must be bool (nphi, nx, ny)"),
+        (cover.dtype.kind == "i" and cover.ndim == 2 and cover.shape[1] == 3, "'cover' must be int (K, 3)"),
     ]
     for ok, problem in checks:
         if not ok:
@@ -277,6 +284,10 @@ def load_orientation_map(path, robot: Robot | None = None, *, robot_yaml: str = 
         fail("grid axes 'x', 'y' and 'phi' must be finite and increasing", meta)
     if phi.size > 1 and not np.allclose(np.diff(phi), meta["phi_step"], rtol=0, atol=1e-9):
         fail("'phi' is not spaced by the recorded phi_step", meta)
+    if cover.size and (cover.min() < 0 or np.any(cover.max(axis=0) >= shape)):
+        fail("'cover' holds grid indices outside the grid", meta)
+    if cover.size and not np.all(domain[tuple(cover.T)]):
+        fail("'cover' holds grid points outside the domain", meta)
     if robot is not None:
         if meta["geometry_hash"] != robot.geometry_hash():
             fail("it was built for another robot geometry (geometry hash differs from the robot config)", meta)
@@ -288,9 +299,10 @@ def load_orientation_map(path, robot: Robot | None = None, *, robot_yaml: str = 
     for key, value in (expect or {}).items():
         if meta.get(key) != value:
             fail(f"it was built with {key} = {meta.get(key)!r}, expected {value!r}", {**meta, key: value})
-    for arr in (x, y, phi, radius, domain):
+    cover = cover.astype(np.int64)
+    for arr in (x, y, phi, radius, domain, cover):
         arr.setflags(write=False)
-    return OrientationMap(x, y, phi, radius, domain, meta)
+    return OrientationMap(x, y, phi, radius, domain, cover, meta)
 
 
 def load_any_map(path, robot: Robot | None = None, *, robot_yaml: str = "config/robot.yaml",

@@ -8,15 +8,21 @@ map (outside its φ range or (x, y) box) or off its domain becomes an optimizati
 
 Orientations are compared modulo 2π (f depends on φ only through the rotation R(φ)), so an unwrapped
 path that has turned a full turn still finds its slices.
+
+:meth:`OrientationCoverer.cover` runs a compiled kernel (:func:`_cover_kernel`, numba) when numba is
+available, else :meth:`OrientationCoverer.cover_numpy`, the readable reference; both give the same cover.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import scipy.sparse as sp
 from scipy import ndimage
 
 from .cover import greedy_cover
+from .jit import jit
 from .orientation_map import OrientationMap
 from .path_cover import DENSE_LIMIT, PathCover
 
@@ -64,7 +70,14 @@ class OrientationCoverer:
         local_max = ndimage.maximum_filter(np.maximum(r, 0.0), size=(2 * nc + 1, 2 * na + 1, 2 * na + 1),
                                            mode="constant", cval=0.0)
         self._prefix = np.searchsorted(self._dist, local_max.ravel() + slack + 1e-12, side="right")
-        self._lookup = np.zeros(self._radius.size, dtype=np.int64)          # scratch, see cover()
+        self._lookup = np.zeros(self._radius.size, dtype=np.int64)          # scratch, see cover_numpy()
+        self._slot = np.full(self._radius.size, -1, dtype=np.int64)         # scratch of the kernel
+        self._axes = tuple(np.ascontiguousarray(a, dtype=np.float64) for a in (m.x, m.y, m.phi))
+        self._offsets = tuple(np.ascontiguousarray(a) for a in (self._sc, self._sa, self._sb,
+                                                                 self._sx, self._sy, self._sphi))
+        self._compiled = _compiled_available()
+        if self._compiled:                    # compile or load the kernel now, not on the first path
+            self.cover(np.zeros((0, 3)))
 
     def wrap(self, phi: np.ndarray) -> np.ndarray:
         """φ moved by whole turns into (centre - π, centre + π] of the map's slices, rad."""
@@ -100,9 +113,22 @@ class OrientationCoverer:
         """Optimization points for trajectory points X_D (M, 3), m and rad.
 
         Returns a :class:`~.path_cover.PathCover`: map points carry their slice's (x, y, φ); every
-        trajectory point lies within ρ_o of its optimization point o in (x, y, L·φ). Not thread-safe
-        (a scratch array of this coverer; give each thread its own coverer).
+        trajectory point lies within ρ_o of its optimization point o in (x, y, L·φ). The compiled
+        kernel when numba is available, else :meth:`cover_numpy`; both give the same cover. Not
+        thread-safe (scratch arrays of this coverer; give each thread its own coverer).
         """
+        if not self._compiled:
+            return self.cover_numpy(trajectory)
+        m = self.map
+        X = np.ascontiguousarray(np.asarray(trajectory, dtype=np.float64).reshape(-1, 3))
+        x, y, phi = self._axes
+        points, covered_by, from_map = _cover_kernel(
+            X, x, y, phi, float(m.delta), float(m.phi_step), self._center, self._L, self._radius2,
+            *self._offsets, self._prefix, self._slot)
+        return PathCover(points, covered_by, from_map)
+
+    def cover_numpy(self, trajectory: np.ndarray) -> PathCover:
+        """:meth:`cover` in numpy: the readable reference of the compiled kernel."""
         m = self.map
         X = np.asarray(trajectory, dtype=np.float64).reshape(-1, 3)
         M = len(X)
@@ -155,3 +181,168 @@ class OrientationCoverer:
         points = np.vstack([chosen, X[own]])
         from_map = np.r_[np.ones(len(chosen), dtype=bool), np.zeros(own.size, dtype=bool)]
         return PathCover(points, covered_by, from_map)
+
+
+def _compiled_available() -> bool:
+    from . import kernels  # numba's availability is decided there (one warning for the whole package)
+    return kernels.available()
+
+
+@jit
+def _wrap(phi, center):
+    """:meth:`OrientationCoverer.wrap` of one angle."""
+    d = phi - center
+    return center + math.atan2(math.sin(d), math.cos(d))
+
+
+@jit
+def _cover_kernel(X, x, y, phi, delta, phi_step, center, L, radius2, sc, sa, sb, sx, sy, sphi, prefix, slot):
+    """:meth:`OrientationCoverer.cover_numpy` one scalar at a time; returns (points, covered_by, from_map).
+
+    Parameters
+    ----------
+    X : (M, 3) trajectory points, m and rad.
+    x, y, phi : the map's grid axes (m, m, rad); delta, phi_step their spacings.
+    center, L : the centre of the slices (rad) and the characteristic length (m).
+    radius2 : (cells,) squared ball radii over the (nφ, nx, ny) grid, -1 off the domain.
+    sc, sa, sb, sx, sy, sphi : (S,) stencil offsets (φ, x, y) and their metric components, by distance.
+    prefix : (cells,) how much of the stencil can reach a point nearest each cell.
+    slot : (cells,) int64 scratch, all -1 on entry and on return.
+    """
+    M = X.shape[0]
+    n_phi, nx, ny = phi.size, x.size, y.size
+    flat = np.zeros(M, dtype=np.int64)
+    gk = np.zeros(M, dtype=np.int64)
+    gi = np.zeros(M, dtype=np.int64)
+    gj = np.zeros(M, dtype=np.int64)
+    eligible = np.zeros(M, dtype=np.bool_)
+    wrapped = np.zeros(M)
+    total = 0
+    for e in range(M):
+        w = _wrap(X[e, 2], center)
+        fk = np.rint((w - phi[0]) / phi_step)
+        fi = np.rint((X[e, 0] - x[0]) / delta)
+        fj = np.rint((X[e, 1] - y[0]) / delta)
+        if not (fk >= 0 and fk < n_phi and fi >= 0 and fi < nx and fj >= 0 and fj < ny):   # NaN: outside
+            continue
+        k, i, j = np.int64(fk), np.int64(fi), np.int64(fj)
+        f = (k * nx + i) * ny + j
+        if radius2[f] < 0:
+            continue
+        flat[e] = f
+        gk[e], gi[e], gj[e] = k, i, j
+        wrapped[e] = w
+        eligible[e] = True
+        total += prefix[f]
+    # (trajectory point, candidate) hits in path order; candidates named by first appearance.
+    pair_point = np.empty(total, dtype=np.int64)
+    pair_cand = np.empty(total, dtype=np.int64)
+    point_start = np.zeros(M + 1, dtype=np.int64)
+    cand_key = np.empty(total, dtype=np.int64)
+    cand_last = np.empty(total, dtype=np.int64)
+    n_pairs = 0
+    n_cand = 0
+    for e in range(M):
+        point_start[e] = n_pairs
+        if not eligible[e]:
+            continue
+        f = flat[e]
+        offx = x[gi[e]] - X[e, 0]
+        offy = y[gj[e]] - X[e, 1]
+        offp = L * (phi[gk[e]] - wrapped[e])
+        for c in range(prefix[f]):
+            kk = gk[e] + sc[c]
+            ii = gi[e] + sa[c]
+            jj = gj[e] + sb[c]
+            if not (kk >= 0 and kk < n_phi and ii >= 0 and ii < nx and jj >= 0 and jj < ny):
+                continue
+            key = (kk * nx + ii) * ny + jj
+            dx = offx + sx[c]
+            dy = offy + sy[c]
+            dp = offp + sphi[c]
+            dist2 = dx * dx + dy * dy
+            dist2 += dp * dp
+            if dist2 <= radius2[key]:
+                u = slot[key]
+                if u < 0:
+                    u = n_cand
+                    slot[key] = u
+                    cand_key[u] = key
+                    n_cand += 1
+                cand_last[u] = e                  # the last point it covers along the path
+                pair_point[n_pairs] = e
+                pair_cand[n_pairs] = u
+                n_pairs += 1
+    point_start[M] = n_pairs
+    for u in range(n_cand):
+        slot[cand_key[u]] = -1
+    # Sets in grid order (ties go to the lowest grid index), as the reference's compaction.
+    order = np.argsort(cand_key[:n_cand])
+    rank_of = np.empty(n_cand, dtype=np.int64)
+    for r in range(n_cand):
+        rank_of[order[r]] = r
+    count = np.zeros(n_cand, dtype=np.int64)
+    for p in range(n_pairs):
+        pair_cand[p] = rank_of[pair_cand[p]]
+        count[pair_cand[p]] += 1
+    # The members of each set (CSR), and the keys gain·scale + priority of cover._keys.
+    set_start = np.zeros(n_cand + 1, dtype=np.int64)
+    for r in range(n_cand):
+        set_start[r + 1] = set_start[r] + count[r]
+    fill = set_start[:n_cand].copy()
+    members = np.empty(n_pairs, dtype=np.int64)
+    for p in range(n_pairs):
+        r = pair_cand[p]
+        members[fill[r]] = pair_point[p]
+        fill[r] += 1
+    priority = np.empty(n_cand, dtype=np.int64)
+    scale = 1
+    for r in range(n_cand):
+        priority[r] = M - cand_last[order[r]]
+        scale = max(scale, priority[r] + 1)
+    gains = np.empty(n_cand, dtype=np.int64)
+    for r in range(n_cand):
+        gains[r] = count[r] * scale + priority[r]
+    covered_by = np.full(M, -1, dtype=np.int64)
+    chosen = np.empty(n_cand, dtype=np.int64)
+    picks = 0
+    while n_cand > 0:
+        j = 0
+        for c in range(1, n_cand):
+            if gains[c] > gains[j]:
+                j = c
+        if gains[j] < scale:                  # gain 0: nothing left to cover
+            break
+        for k in range(set_start[j], set_start[j + 1]):
+            e = members[k]
+            if covered_by[e] < 0:
+                covered_by[e] = picks
+                for p in range(point_start[e], point_start[e + 1]):
+                    gains[pair_cand[p]] -= scale  # every set holding e loses one
+        chosen[picks] = j
+        picks += 1
+    n_own = 0
+    for e in range(M):
+        if covered_by[e] < 0:
+            n_own += 1
+    points = np.empty((picks + n_own, 3))
+    from_map = np.zeros(picks + n_own, dtype=np.bool_)
+    for k in range(picks):
+        key = cand_key[order[chosen[k]]]
+        ck = key // (nx * ny)
+        rest = key - ck * (nx * ny)
+        ci = rest // ny
+        cj = rest - ci * ny
+        points[k, 0] = x[ci]
+        points[k, 1] = y[cj]
+        points[k, 2] = phi[ck]
+        from_map[k] = True
+    k = picks
+    for e in range(M):
+        if covered_by[e] < 0:
+            covered_by[e] = k
+            points[k, 0] = X[e, 0]
+            points[k, 1] = X[e, 1]
+            points[k, 2] = X[e, 2]
+            k += 1
+    return points, covered_by, from_map

@@ -11,6 +11,10 @@ The build computes f slice by slice (:func:`.radius_map.criterion_grid` at each 
 2-D map for the same seed) into a temporary memory-mapped array, then the radii of each slice with a
 compiled kernel that reads only the slices within ρ_max / (L·Δφ) of it. Both stages run in parallel
 over slices (``concurrent.futures.ProcessPoolExecutor``); ``progress`` callbacks let a tool draw bars.
+
+Alg. 2 over (x, y, φ) is then the 2-D greedy cover (:func:`.cover.greedy_cover`) of the domain by
+the balls B(o, ρ_o), on the sparse incidence of :func:`ball_incidence` (rows and columns are the
+domain points in C order, so ties go to the lowest grid index as in 2-D).
 """
 
 from __future__ import annotations
@@ -24,7 +28,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import scipy.sparse as sp
 
+from .cover import greedy_cover
 from .grid import grid_axis
 from .jit import jit
 from .radius_map import MapMeta, criterion_grid, feasible_grid, sample_actuators
@@ -84,6 +90,8 @@ class OrientationMap(MapMeta):
     x : (nx,) grid x, m.     y : (ny,) grid y, m.     phi : (nφ,) slice orientations, rad (increasing).
     radius : (nφ, nx, ny) ρ_o in m, ball radius in the metric (x, y, L·φ); 0 outside the domain.
     domain : (nφ, nx, ny) bool, grid points feasible for every sample in Q_r.
+    cover : (K, 3) int64 grid indices (iφ, ix, iy) of the greedy cover of the domain by the balls
+        B(o, ρ_o) (Alg. 2 over (x, y, φ)), in the order they were chosen.
     meta : provenance (kind, format version, geometry hash, r, ε, δ, Δφ, N_q, seed, criterion, ...).
     """
 
@@ -92,6 +100,7 @@ class OrientationMap(MapMeta):
     phi: np.ndarray
     radius: np.ndarray
     domain: np.ndarray
+    cover: np.ndarray
     meta: dict
 
     @property
@@ -216,6 +225,61 @@ def radius_from_criterion_3d(f: np.ndarray, domain: np.ndarray, delta: float, ph
     return np.stack(out) if out else np.zeros((0,) + domain.shape[1:])
 
 
+def ball_incidence(radius: np.ndarray, domain: np.ndarray, delta: float, phi_metric_step: float
+                   ) -> tuple[sp.csr_matrix, np.ndarray]:
+    """Grid balls B(o, ρ_o) in (x, y, L·φ) as a sparse (n, n) bool matrix over the n domain points.
+
+    Row / column i is the i-th domain point in C order of the (nφ, nx, ny) grid; row i holds the
+    domain points within ρ_i of it (always itself). Returns the matrix and the (n,) flat grid index
+    of each domain point. Grid points of a ball outside the grid or the domain are left out (Alg. 1
+    makes them none).
+    """
+    shape = domain.shape
+    flat = np.flatnonzero(domain)
+    n = flat.size
+    idx = np.int32 if n < 2 ** 31 else np.int64          # int32 halves the ~10⁸ pairs of a full map
+    lookup = np.full(domain.size, -1, dtype=idx)
+    lookup[flat] = np.arange(n, dtype=idx)
+    rho = np.asarray(radius).reshape(-1)[flat]
+    order = np.argsort(-rho, kind="stable").astype(idx)   # balls by decreasing radius: an offset reaches a prefix
+    rho_sorted = -rho[order]
+    k, i, j = np.unravel_index(flat[order], shape)
+    rows, cols = [np.arange(n, dtype=idx)], [np.arange(n, dtype=idx)]
+    max_r = float(rho.max(initial=0.0))
+    if max_r > 0:
+        offsets, ring_id, ring_radius = ball_offsets(delta, phi_metric_step, max(max_r, delta))
+        reach = np.searchsorted(rho_sorted, -(ring_radius - 1e-12), side="right")   # #balls with ρ ≥ ring
+        for (c, a, b), m in zip(offsets.tolist(), reach[ring_id].tolist()):
+            if m == 0:
+                continue
+            kk, ii, jj = k[:m] + c, i[:m] + a, j[:m] + b
+            on = (kk >= 0) & (kk < shape[0]) & (ii >= 0) & (ii < shape[1]) & (jj >= 0) & (jj < shape[2])
+            target = lookup[(kk[on] * shape[1] + ii[on]) * shape[2] + jj[on]]
+            inside = target >= 0
+            rows.append(order[:m][on][inside])
+            cols.append(target[inside])
+    r, c = np.concatenate(rows), np.concatenate(cols)
+    inc = sp.csr_matrix((np.ones(r.size, dtype=bool), (r, c)), shape=(n, n))
+    return inc, flat
+
+
+def orientation_cover(radius: np.ndarray, domain: np.ndarray, delta: float, phi_metric_step: float, *,
+                      progress: Callable[[int, int], None] | None = None) -> np.ndarray:
+    """Alg. 2 over (x, y, φ): (K, 3) int64 grid indices (iφ, ix, iy) of the greedy ball cover of the domain."""
+    inc, flat = ball_incidence(radius, domain, delta, phi_metric_step)
+    report = None
+    if progress is not None:
+        last = [-1]
+
+        def report(done, total):                     # tens of thousands of picks: report each 0.1 %
+            step = max(1, total // 1000)
+            if done // step != last[0] or done == total:
+                last[0] = done // step
+                progress(done, total)
+    chosen = greedy_cover(inc, progress=report).chosen
+    return np.column_stack(np.unravel_index(flat[chosen], domain.shape)).astype(np.int64).reshape(-1, 3)
+
+
 # ---------------------------------------------------------------------------------------------------
 # Parallel build: tasks run in worker processes and talk through memory maps in a temporary directory.
 
@@ -267,7 +331,8 @@ def build_orientation_map(robot: Robot, settings: OrientationMapSettings = Orien
     robot : the robot (its r decides Q_r's dimension).
     settings : :class:`OrientationMapSettings`.
     workers : processes (default: all cores); 1 runs everything in this process.
-    progress : ``progress(stage, done, total)`` for the stages 'criterion' and 'radius' (slices).
+    progress : ``progress(stage, done, total)`` for the stages 'criterion' and 'radius' (slices) and
+        'cover' (domain points covered).
     scratch_dir : where the temporary criterion memory map goes (about nφ·nx·ny·N_q·8 bytes).
 
     Returns
@@ -294,7 +359,9 @@ def build_orientation_map(robot: Robot, settings: OrientationMapSettings = Orien
                                         k)) for k in range(phi.size)], workers, progress, "radius")
         domain = np.array(np.lib.format.open_memmap(d_path, mode="r"))
     radius = np.stack([r for _, r in results])
-    return OrientationMap(x, y, phi, radius, domain, orientation_meta(robot, settings, phi))
+    report = None if progress is None else (lambda done, total: progress("cover", done, total))
+    cover = orientation_cover(radius, domain, settings.delta, h, progress=report)
+    return OrientationMap(x, y, phi, radius, domain, cover, orientation_meta(robot, settings, phi))
 
 
 def orientation_meta(robot: Robot, settings: OrientationMapSettings, phi: np.ndarray) -> dict:

@@ -110,7 +110,8 @@ def build_orientation(args, robot) -> int:
             return
         bar = bars.get(stage)
         if bar is None:
-            bar = bars[stage] = tqdm(total=total, desc=f"{stage:9s}", unit="slice", leave=True)
+            bar = bars[stage] = tqdm(total=total, desc=f"{stage:9s}", unit="point" if stage == "cover" else "slice",
+                                     leave=True)
         bar.n = done
         bar.refresh()
 
@@ -126,6 +127,7 @@ def build_orientation(args, robot) -> int:
           f"(step {m.phi_step:.5f} rad), {m.x.size} x {m.y.size} grid, delta = {m.delta} m -> {out}")
     print(f"domain: {int(m.domain.sum())} of {m.domain.size} grid points; radius median {np.median(rho):.4f} m, "
           f"max {rho.max():.4f} m; zero radius at {np.mean(rho == 0):.1%} of the domain")
+    print(f"cover: {len(m.cover)} balls (Alg. 2 over (x, y, phi))")
     print(f"wall time: {wall:.1f} s, file size {out.stat().st_size / 1e6:.1f} MB, peak memory (RSS, this "
           f"process): {peak:.0f} MiB")
     return 0

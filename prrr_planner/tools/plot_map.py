@@ -57,7 +57,10 @@ def plot_cover(m, out: Path) -> Path:
 
 
 def plot_orientation(m, out: Path, phis=(-0.8, -0.4, 0.0, 0.4, 0.8)) -> Path:
-    """Fig. 4 for an orientation map: ρ_o over (x, y) at several slices φ (nearest slice shown)."""
+    """Fig. 4 for an orientation map: ρ_o over (x, y) at several slices φ (nearest slice shown).
+
+    The centres of the ball cover (Alg. 2 over (x, y, φ)) on each shown slice are drawn in red.
+    """
     plt = _pyplot()
     ks = sorted({int(np.argmin(np.abs(m.phi - p))) for p in phis})
     fig, axes = plt.subplots(1, len(ks), figsize=(3.3 * len(ks), 3.6), constrained_layout=True, squeeze=False)
@@ -66,11 +69,13 @@ def plot_orientation(m, out: Path, phis=(-0.8, -0.4, 0.0, 0.4, 0.8)) -> Path:
     for ax, k in zip(axes[0], ks):
         shown = np.where(m.domain[k], m.radius[k], np.nan)
         mesh = ax.pcolormesh(m.x, m.y, shown.T, shading="nearest", cmap="viridis", vmin=0, vmax=vmax)
-        ax.set(xlabel="x [m]", aspect="equal", title=f"φ = {m.phi[k]:+.3f} rad")
+        here = m.cover[m.cover[:, 0] == k]          # cover balls centred on this slice
+        ax.plot(m.x[here[:, 1]], m.y[here[:, 2]], ".", color="red", ms=1.5)
+        ax.set(xlabel="x [m]", aspect="equal", title=f"φ = {m.phi[k]:+.3f} rad, {len(here)} ball centres")
     axes[0][0].set_ylabel("y [m]")
     fig.colorbar(mesh, ax=axes[0].tolist(), label="ρ_o in (x, y, L·φ) [m]", shrink=0.8)
     fig.suptitle(f"Orientation radius map, r = {m.redundancy}, δ = {m.delta} m, Δφ = {np.rad2deg(m.phi_step):.1f}°, "
-                 f"ε = {m.epsilon}")
+                 f"ε = {m.epsilon}; cover {len(m.cover)} balls")
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
