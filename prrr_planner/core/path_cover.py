@@ -240,6 +240,63 @@ def _compiled_available() -> bool:
     return kernels.available()
 
 
+@jit(inline=False)
+def greedy_over_pairs(M, n_cand, n_pairs, cand_key, cand_last, pair_point, pair_cand, point_start):
+    """Sec. III-B's greedy over candidate sets given as (point, candidate) pairs; compiled, shared by the covers.
+
+    ``pair_cand`` is rewritten to ranks in grid order of ``cand_key`` (ties go to the lowest grid index, as
+    in the numpy reference), and among equal gains the set whose last covered point comes earliest along
+    the path wins (``cand_last``). Returns (order of the candidates by key, chosen ranks, number chosen,
+    covered_by (M,): the pick covering each point, -1 where none).
+    """
+    # Sets in grid order (ties go to the lowest grid index), as the reference's compaction.
+    order = np.argsort(cand_key[:n_cand])
+    rank_of = np.empty(n_cand, dtype=np.int64)
+    for r in range(n_cand):
+        rank_of[order[r]] = r
+    count = np.zeros(n_cand, dtype=np.int64)
+    for p in range(n_pairs):
+        pair_cand[p] = rank_of[pair_cand[p]]
+        count[pair_cand[p]] += 1
+    # The members of each set (CSR), and the keys gain·scale + priority of cover._keys.
+    set_start = np.zeros(n_cand + 1, dtype=np.int64)
+    for r in range(n_cand):
+        set_start[r + 1] = set_start[r] + count[r]
+    fill = set_start[:n_cand].copy()
+    members = np.empty(n_pairs, dtype=np.int64)
+    for p in range(n_pairs):
+        r = pair_cand[p]
+        members[fill[r]] = pair_point[p]
+        fill[r] += 1
+    priority = np.empty(n_cand, dtype=np.int64)
+    scale = 1
+    for r in range(n_cand):
+        priority[r] = M - cand_last[order[r]]
+        scale = max(scale, priority[r] + 1)
+    gains = np.empty(n_cand, dtype=np.int64)
+    for r in range(n_cand):
+        gains[r] = count[r] * scale + priority[r]
+    covered_by = np.full(M, -1, dtype=np.int64)
+    chosen = np.empty(n_cand, dtype=np.int64)
+    picks = 0
+    while n_cand > 0:
+        j = 0
+        for c in range(1, n_cand):
+            if gains[c] > gains[j]:
+                j = c
+        if gains[j] < scale:                  # gain 0: nothing left to cover
+            break
+        for k in range(set_start[j], set_start[j + 1]):
+            e = members[k]
+            if covered_by[e] < 0:
+                covered_by[e] = picks
+                for p in range(point_start[e], point_start[e + 1]):
+                    gains[pair_cand[p]] -= scale  # every set holding e loses one
+        chosen[picks] = j
+        picks += 1
+    return order, chosen, picks, covered_by
+
+
 @jit
 def _cover_kernel(X, x0, y0, delta, nx, ny, pad, ncols, radius2, stencil, stencil_x, stencil_y, prefix, phi0,
                   phi_tolerance, slot):
@@ -315,51 +372,8 @@ def _cover_kernel(X, x0, y0, delta, nx, ny, pad, ncols, radius2, stencil, stenci
     point_start[M] = n_pairs
     for u in range(n_cand):
         slot[cand_key[u]] = -1
-    # Sets in grid order (ties go to the lowest grid index), as the reference's compaction.
-    order = np.argsort(cand_key[:n_cand])
-    rank_of = np.empty(n_cand, dtype=np.int64)
-    for r in range(n_cand):
-        rank_of[order[r]] = r
-    count = np.zeros(n_cand, dtype=np.int64)
-    for p in range(n_pairs):
-        pair_cand[p] = rank_of[pair_cand[p]]
-        count[pair_cand[p]] += 1
-    # The members of each set (CSR), and the keys gain·scale + priority of cover._keys.
-    set_start = np.zeros(n_cand + 1, dtype=np.int64)
-    for r in range(n_cand):
-        set_start[r + 1] = set_start[r] + count[r]
-    fill = set_start[:n_cand].copy()
-    members = np.empty(n_pairs, dtype=np.int64)
-    for p in range(n_pairs):
-        r = pair_cand[p]
-        members[fill[r]] = pair_point[p]
-        fill[r] += 1
-    priority = np.empty(n_cand, dtype=np.int64)
-    scale = 1
-    for r in range(n_cand):
-        priority[r] = M - cand_last[order[r]]
-        scale = max(scale, priority[r] + 1)
-    gains = np.empty(n_cand, dtype=np.int64)
-    for r in range(n_cand):
-        gains[r] = count[r] * scale + priority[r]
-    covered_by = np.full(M, -1, dtype=np.int64)
-    chosen = np.empty(n_cand, dtype=np.int64)
-    picks = 0
-    while n_cand > 0:
-        j = 0
-        for c in range(1, n_cand):
-            if gains[c] > gains[j]:
-                j = c
-        if gains[j] < scale:                  # gain 0: nothing left to cover
-            break
-        for k in range(set_start[j], set_start[j + 1]):
-            e = members[k]
-            if covered_by[e] < 0:
-                covered_by[e] = picks
-                for p in range(point_start[e], point_start[e + 1]):
-                    gains[pair_cand[p]] -= scale  # every set holding e loses one
-        chosen[picks] = j
-        picks += 1
+    order, chosen, picks, covered_by = greedy_over_pairs(M, n_cand, n_pairs, cand_key, cand_last, pair_point,
+                                                         pair_cand, point_start)
     n_own = 0
     for e in range(M):
         if covered_by[e] < 0:
