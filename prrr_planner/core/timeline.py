@@ -43,6 +43,21 @@ class TimelineSample:
     waypoint: int
     t: float
 
+    def between_waypoints(self, characteristic_length: float) -> tuple[np.ndarray, float] | None:
+        """(pose interpolated in time between the poses of waypoints i, i + 1, their distance in (x, y, L·φ)).
+
+        A starting point for the forward kinematics of this sample on the segment's assembly; None
+        while holding the initial state or when the segment carries no waypoint poses.
+        """
+        if self.segment is None or self.segment.trajectory.poses is None:
+            return None
+        traj, i = self.segment.trajectory, self.waypoint
+        if self.finished or len(traj.times) < 2:
+            return traj.poses[-1].copy(), 0.0
+        s = min(max((self.t - traj.times[i]) / (traj.times[i + 1] - traj.times[i]), 0.0), 1.0)
+        d = traj.poses[i + 1] - traj.poses[i]
+        return traj.poses[i] + s * d, float(np.linalg.norm(d * [1.0, 1.0, characteristic_length]))
+
     @property
     def finished(self) -> bool:
         """Whether the running segment has reached its last waypoint (or there is none)."""

@@ -224,21 +224,9 @@ class ControllerNode(Node):
                                  "takes_over_at": f"{start // 1_000_000_000}.{start % 1_000_000_000:09d}",
                                  "starts_in_s": f"{(start - now) * 1e-9:.4f}"})
 
-    def _between_waypoints(self, sample) -> tuple[np.ndarray, float]:
-        """(pose interpolated between the waypoint poses of a timeline sample, their distance in (x, y, L·φ))."""
-        traj = sample.segment.trajectory
-        i = sample.waypoint
-        if sample.finished or len(traj.times) < 2:
-            return traj.poses[-1].copy(), 0.0
-        h = traj.times[i + 1] - traj.times[i]
-        s = min(max((sample.t - traj.times[i]) / h, 0.0), 1.0)
-        d = traj.poses[i + 1] - traj.poses[i]
-        L = self.robot.config.characteristic_length
-        return traj.poses[i] + s * d, float(np.linalg.norm(d * [1.0, 1.0, L]))
-
     def _pose_at(self, sample) -> np.ndarray:
         """Platform pose of a timeline sample, by FK from its segment's waypoint poses."""
-        guess, _ = self._between_waypoints(sample)
+        guess, _ = sample.between_waypoints(self.robot.config.characteristic_length)
         fk = self.robot.forward_kinematics(sample.positions[3:], sample.positions[:3], guess)
         return fk.pose if fk.converged else guess
 
@@ -273,7 +261,7 @@ class ControllerNode(Node):
         target = sample.positions
         # The platform follows by FK; Newton starts between the waypoint poses that the validation
         # assembled, so it finds the same assembly (a jump beyond the step would be another one).
-        guess, step = self._between_waypoints(sample)
+        guess, step = sample.between_waypoints(self.robot.config.characteristic_length)
         fk = self.robot.forward_kinematics(target[3:], target[:3], guess)
         L = self.robot.config.characteristic_length
         if not fk.converged or np.linalg.norm((fk.pose - guess) * [1, 1, L]) > step + BRANCH_TOLERANCE:

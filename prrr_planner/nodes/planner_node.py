@@ -309,11 +309,13 @@ class PlannerNode(Node):
         self.diagnostics.publish(statuses)
         self.get_logger().info(f"paths {older[0][0]}..{older[-1][0]} ({len(older)}) superseded by path {newest}")
 
-    def _robot_state(self, at_ns: int, values: dict) -> tuple[RobotState | None, str]:
-        """The robot's state at ``at_ns``, or (None, why it is not known).
+    def _robot_timeline(self, values: dict) -> tuple[Timeline | None, str]:
+        """The timeline the robot follows, checked against its latest joint state, or (None, why not).
 
-        From the timeline of the trajectories this planner sent, if the controller's latest joint
-        state agrees with it; else from the joint state itself if the robot is at rest there.
+        The timeline of the trajectories this planner sent, if the controller's latest joint state
+        agrees with it (if the controller never answered the last trajectory: whichever of the two
+        timelines, without it or with it, the joint states follow); else the joint state held, if the
+        robot is at rest there.
         """
         max_age = values["max_state_age_s"]
         with self._state:
@@ -324,38 +326,30 @@ class PlannerNode(Node):
                               "(max_state_age_s); is the controller running?")
             stamp, pos, vel, _ = self._joints
             reported_pose = self._pose
-        # The timeline of what was sent; if the controller never answered the last trajectory, whichever
-        # of the two timelines (without it, with it) its joint states follow.
         for sent in (self._sent, self._unconfirmed):
             if sent is not None and np.abs(sent.sample(stamp).positions - pos).max() <= MATCH_TOLERANCE:
                 self._sent, self._unconfirmed = sent, None
-                state = sent.sample(at_ns)
-                return RobotState(self._pose_of(state.positions, self._guess(state)), state.positions,
-                                  state.velocities), ""
+                return sent, ""
         if np.abs(vel).max() > REST_SPEED:
             return None, ("the robot is moving on a motion this planner did not send (its joint states differ "
                           "from the trajectories sent); send the path again once it is at rest")
-        guess = reported_pose if reported_pose is not None else self._hold_pose
-        pose = self._pose_of(pos, guess)
-        self._sent, self._unconfirmed = Timeline(pos), None     # at rest: it stays there until commanded
-        self._hold_pose = pose
-        return RobotState(pose, pos), ""
-
-    def _guess(self, sample) -> np.ndarray:
-        """A pose near the one of a timeline sample: between its waypoint poses."""
-        if sample.segment is None or sample.segment.trajectory.poses is None:
-            return self._hold_pose
-        traj, i = sample.segment.trajectory, sample.waypoint
-        if sample.finished:
-            return traj.poses[-1]
-        s = min(max((sample.t - traj.times[i]) / (traj.times[i + 1] - traj.times[i]), 0.0), 1.0)
-        return traj.poses[i] + s * (traj.poses[i + 1] - traj.poses[i])
-
-    def _pose_of(self, joints: np.ndarray, guess) -> np.ndarray:
-        fk = self.robot.forward_kinematics(joints[3:], joints[:3], guess)
+        fk = self.robot.forward_kinematics(pos[3:], pos[:3], reported_pose if reported_pose is not None
+                                           else self._hold_pose)
         if not fk.converged:
-            raise MessageError("the robot's joint state cannot be assembled by forward kinematics")
-        return fk.pose
+            return None, "the robot's joint state cannot be assembled by forward kinematics"
+        self._sent, self._unconfirmed = Timeline(pos), None     # at rest: it stays there until commanded
+        self._hold_pose = fk.pose
+        return self._sent, ""
+
+    def _state_at(self, timeline: Timeline, at_ns: int) -> tuple[RobotState | None, str]:
+        """The robot's state on ``timeline`` at ``at_ns`` (pose by FK near its waypoint poses), or (None, why)."""
+        state = timeline.sample(at_ns)
+        near = state.between_waypoints(self.robot.config.characteristic_length)
+        fk = self.robot.forward_kinematics(state.positions[3:], state.positions[:3],
+                                           self._hold_pose if near is None else near[0])
+        if not fk.converged:
+            return None, "the robot's joint state cannot be assembled by forward kinematics"
+        return RobotState(fk.pose, state.positions, state.velocities), ""
 
     def _handle(self, seq: int, data: bytes, planner: RedundancyPlanner, values: dict, received: float) -> None:
         t0 = time.perf_counter()
@@ -371,10 +365,8 @@ class PlannerNode(Node):
             self._report(seq, stamp, "error", str(exc), None)
             return
         # Where the robot is now decides the side of the singularities the plan must stay on.
-        try:
-            now, reason = self._robot_state(self.get_clock().now().nanoseconds, values)
-        except MessageError as exc:
-            now, reason = None, str(exc)
+        timeline, reason = self._robot_timeline(values)
+        now, reason = self._state_at(timeline, self.get_clock().now().nanoseconds) if timeline else (None, reason)
         if now is None:
             self._report(seq, stamp, "error", reason, None)
             return
@@ -387,10 +379,7 @@ class PlannerNode(Node):
         # The take-over time comes after the plan, so only building and checking the trajectory, its
         # delivery and the controller's validation have to fit into the lead.
         start_ns = self.get_clock().now().nanoseconds + int(values["takeover_lead_ms"] * 1e6)
-        try:
-            start, reason = self._robot_state(start_ns, values)
-        except MessageError as exc:
-            start, reason = None, str(exc)
+        start, reason = self._state_at(timeline, start_ns)
         if start is None:
             self._report(seq, stamp, "error", reason, plan)
             return
