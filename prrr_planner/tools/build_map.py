@@ -65,28 +65,37 @@ def main(argv=None) -> int:
     if args.orientation is not None:
         return build_orientation(args, robot)
     out = args.out or str(default_map(robot.redundancy))
-    bars: dict[str, tqdm] = {}
-
-    def progress(stage: str, done: int, total: int) -> None:
-        if args.quiet:
-            return
-        bar = bars.get(stage)
-        if bar is None:
-            bar = bars[stage] = tqdm(total=total, desc=f"{stage:9s}", unit="step", leave=True)
-        bar.total = total
-        bar.n = done
-        bar.refresh()
-
+    bars = ProgressBars(args.quiet, lambda stage: "step")
     t0 = time.perf_counter()
-    m = build_radius_map(robot, settings, progress=progress)
+    m = build_radius_map(robot, settings, progress=bars.update)
     wall = time.perf_counter() - t0
-    for bar in bars.values():
-        bar.close()
+    bars.close()
     save_map(out, m)
     print(f"map for r = {robot.redundancy} (free actuators {[i + 1 for i in robot.free_actuators]}), "
           f"epsilon = {settings.epsilon}, N_q = {settings.samples}, seed = {settings.seed} -> {out}")
     print(summary(m, wall))
     return 0
+
+
+class ProgressBars:
+    """One tqdm bar per build stage, fed by the builders' ``progress(stage, done, total)`` callbacks."""
+
+    def __init__(self, quiet: bool, unit):
+        self.quiet, self.unit, self.bars = quiet, unit, {}
+
+    def update(self, stage: str, done: int, total: int) -> None:
+        if self.quiet:
+            return
+        bar = self.bars.get(stage)
+        if bar is None:
+            bar = self.bars[stage] = tqdm(total=total, desc=f"{stage:9s}", unit=self.unit(stage), leave=True)
+        bar.total = total
+        bar.n = done
+        bar.refresh()
+
+    def close(self) -> None:
+        for bar in self.bars.values():
+            bar.close()
 
 
 def build_orientation(args, robot) -> int:
@@ -103,23 +112,11 @@ def build_orientation(args, robot) -> int:
         print(f"build_map: {exc}", file=sys.stderr)
         return 2
     out = Path(args.out or Path(default_map(robot.redundancy)).with_name(f"orientation_map_r{robot.redundancy}.npz"))
-    bars: dict[str, tqdm] = {}
-
-    def progress(stage: str, done: int, total: int) -> None:
-        if args.quiet:
-            return
-        bar = bars.get(stage)
-        if bar is None:
-            bar = bars[stage] = tqdm(total=total, desc=f"{stage:9s}", unit="point" if stage == "cover" else "slice",
-                                     leave=True)
-        bar.n = done
-        bar.refresh()
-
+    bars = ProgressBars(args.quiet, lambda stage: "point" if stage == "cover" else "slice")
     t0 = time.perf_counter()
-    m = build_orientation_map(robot, settings, workers=args.workers, progress=progress)
+    m = build_orientation_map(robot, settings, workers=args.workers, progress=bars.update)
     wall = time.perf_counter() - t0
-    for bar in bars.values():
-        bar.close()
+    bars.close()
     save_orientation_map(out, m)
     rho = m.radius[m.domain]
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
