@@ -27,7 +27,6 @@ from prrr_planner.nodes.conversions import (  # noqa: E402
     path_to_poses,
     poses_from_path_arrays,
     poses_to_path,
-    to_seconds,
     trajectory_arrays,
     trajectory_msg,
     yaw_from_quaternion,
@@ -66,7 +65,7 @@ def test_duration_is_exact_and_monotone(a, b):
         assert 0 <= d.nanosec < 1_000_000_000
         # exact: within half a nanosecond (plus the float rounding of (t - sec) * 1e9, < 1e-15 s)
         assert abs(Fraction(d.sec) + Fraction(d.nanosec, 10 ** 9) - Fraction(t)) <= Fraction(1, 2 * 10 ** 9) + 1e-15
-        assert abs(to_seconds(d) - t) <= 0.5e-9 + 2 * np.spacing(t)
+        assert abs(d.sec + d.nanosec * 1e-9 - t) <= 0.5e-9 + 2 * np.spacing(t)
     lo, hi = sorted((a, b))
     assert (duration(lo).sec, duration(lo).nanosec) <= (duration(hi).sec, duration(hi).nanosec)
     sec, ns = duration_parts([a, b])              # the vectorised rule is the same rule

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from builtin_interfaces.msg import Duration
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion
 from nav_msgs.msg import Path
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -94,10 +94,6 @@ def duration(seconds: float) -> Duration:
     if not -2 ** 31 <= sec < 2 ** 31:
         raise ValueError(f"duration of {seconds} s does not fit int32 seconds")
     return Duration(sec=int(sec), nanosec=int(ns))
-
-
-def to_seconds(d) -> float:
-    return d.sec + d.nanosec * 1e-9
 
 
 def stamp_parts(stamp) -> tuple[int, int]:
@@ -378,10 +374,3 @@ def trajectory_arrays(msg: JointTrajectory, joint_names, lower, upper,
 def status(name: str, level: str, message: str, values: dict, hardware_id: str = "prrr") -> DiagnosticStatus:
     return DiagnosticStatus(level=LEVELS[level], name=name, message=message, hardware_id=hardware_id,
                             values=[KeyValue(key=str(k), value=str(v)) for k, v in values.items()])
-
-
-def diagnostic_array(stamp, name: str, level: str, message: str, values: dict) -> DiagnosticArray:
-    """A DiagnosticArray stamped ``stamp`` holding one :func:`status`."""
-    arr = DiagnosticArray(status=[status(name, level, message, values)])
-    arr.header.stamp = stamp
-    return arr
