@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import settings
 
-from prrr_planner.core.robot import Robot
+from prrr_planner.core.kinematics.robot import Robot
 
 ROOT = Path(__file__).resolve().parent.parent
 ROBOT_YAML = ROOT / "config" / "robot.yaml"

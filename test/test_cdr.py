@@ -22,7 +22,6 @@ from rclpy.serialization import deserialize_message, serialize_message  # noqa: 
 from sensor_msgs.msg import JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
-from prrr_planner.core.paths import circle  # noqa: E402
 from prrr_planner.nodes import cdr  # noqa: E402
 from prrr_planner.nodes.conversions import (  # noqa: E402
     MessageError,
@@ -35,6 +34,7 @@ from prrr_planner.nodes.conversions import (  # noqa: E402
     trajectory_arrays,
     trajectory_msg,
 )
+from prrr_planner.tools.paths import circle  # noqa: E402
 
 NAMES = ("prismatic_1", "prismatic_2", "prismatic_3", "revolute_1", "revolute_2", "revolute_3")
 LO, HI = np.r_[-0.5, -0.2, -0.2, [-7.0] * 3], np.r_[0.5, 0.8, 0.8, [7.0] * 3]

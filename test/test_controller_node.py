@@ -12,8 +12,8 @@ rclpy = pytest.importorskip("rclpy", reason="ROS 2 Jazzy (rclpy) is not installe
 
 from rclpy.context import Context  # noqa: E402
 
-from prrr_planner.core.robot import Robot  # noqa: E402
-from prrr_planner.core.trajectory import JointTrajectory  # noqa: E402
+from prrr_planner.core.execution.trajectory import JointTrajectory  # noqa: E402
+from prrr_planner.core.kinematics.robot import Robot  # noqa: E402
 from prrr_planner.nodes.cdr import encode_joint_trajectory  # noqa: E402
 from prrr_planner.nodes.controller_node import ControllerNode, robot_markers  # noqa: E402
 

@@ -16,7 +16,6 @@ pytest.importorskip("nav_msgs.msg", reason="ROS 2 Jazzy messages are not install
 from builtin_interfaces.msg import Time  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
-from prrr_planner.core.paths import circle  # noqa: E402
 from prrr_planner.nodes.conversions import (  # noqa: E402
     MessageError,
     PathArrays,
@@ -31,6 +30,7 @@ from prrr_planner.nodes.conversions import (  # noqa: E402
     trajectory_msg,
     yaw_from_quaternion,
 )
+from prrr_planner.tools.paths import circle  # noqa: E402
 
 NAMES = ("prismatic_1", "prismatic_2", "prismatic_3", "revolute_1", "revolute_2", "revolute_3")
 LO, HI = np.r_[-0.5, -0.2, -0.2, [-7.0] * 3], np.r_[0.5, 0.8, 0.8, [7.0] * 3]

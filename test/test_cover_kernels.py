@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 from conftest import ROBOT_YAML, ROOT
 
-import prrr_planner.core.path_cover as path_cover
-from prrr_planner.core import kernels
-from prrr_planner.core.paths import circle, figure_eight
+import prrr_planner.core.maps.path_cover as path_cover
+from prrr_planner.core import jit
 from prrr_planner.core.planner import RedundancyPlanner
+from prrr_planner.tools.paths import circle, figure_eight
 
-pytestmark = pytest.mark.skipif(not kernels.available(), reason="numba is not installed")
+pytestmark = pytest.mark.skipif(not jit.available(), reason="numba is not installed")
 
 
 @pytest.fixture(scope="module", params=[1, 2, 3])

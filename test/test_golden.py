@@ -6,7 +6,6 @@ of behaviour re-records it (``python test/golden/corpus.py record``) and says so
 
 import numpy as np
 import pytest
-
 from golden import corpus
 
 

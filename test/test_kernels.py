@@ -19,23 +19,25 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from prrr_planner.core import jit, kernels, spso
-from prrr_planner.core.cover import greedy_cover, greedy_cover_plain
-from prrr_planner.core.fitness import PathObjective
-from prrr_planner.core.map_file import load_map
-from prrr_planner.core.paths import circle
+from prrr_planner.core import jit
+from prrr_planner.core.maps import cover
+from prrr_planner.core.maps.cover import greedy_cover, greedy_cover_plain
+from prrr_planner.core.maps.map_file import load_map
+from prrr_planner.core.optimize import fitness_compiled, spso, spso_compiled
+from prrr_planner.core.optimize.fitness import PathObjective
+from prrr_planner.core.optimize.variants import VARIANTS
 from prrr_planner.core.planner import PlannerSettings, RedundancyPlanner
-from prrr_planner.core.variants import VARIANTS
 from prrr_planner.resources import default_map
+from prrr_planner.tools.paths import circle
 
 ROOT = Path(__file__).resolve().parent.parent
 
-pytestmark = pytest.mark.skipif(not kernels.available(), reason="numba is not installed")
+pytestmark = pytest.mark.skipif(not jit.available(), reason="numba is not installed")
 
 
 @pytest.fixture(scope="module", autouse=True)
 def _warm():
-    kernels.warm_up()
+    RedundancyPlanner.warm_up()
 
 
 @pytest.fixture(scope="module")
@@ -96,7 +98,7 @@ def test_optimizer_equals_spso_for_every_stop_rule(robot, early):
                          {"max_evaluations": 8_000, "target": 0.5}):        # target above 0: reached at once
                 ref = spso.spso(PathObjective(rb, points, early=early, block_growth=1), rb.stroke_bounds(),
                                 bounded=early, rng=np.random.default_rng(seed), **stop)
-                fast = kernels.optimize_path(rb, points, early=early, rng=np.random.default_rng(seed), **stop)
+                fast = spso_compiled.optimize_path(rb, points, early=early, rng=np.random.default_rng(seed), **stop)
                 np.testing.assert_array_equal(fast.x, ref.x)
                 assert (fast.evaluations, fast.iterations, fast.success, fast.message) == \
                        (ref.evaluations, ref.iterations, ref.success, ref.message), stop
@@ -110,7 +112,8 @@ def test_compiled_fitness_counts_and_scores_as_the_reference(robot, rng):
     rb = robot.with_redundancy(3)
     points = random_circle(rb, rng, 60)
     box = rb.stroke_bounds()
-    ref, fast = PathObjective(rb, points, early=True, block_growth=1), kernels.CompiledObjective(rb, points, True)
+    ref = PathObjective(rb, points, early=True, block_growth=1)
+    fast = fitness_compiled.CompiledObjective(rb, points, True)
     Q = rng.uniform(box[:, 0], box[:, 1], (40, 3))
     a, b = ref(Q), fast(Q)
     np.testing.assert_allclose(b.values, a.values, rtol=1e-14, atol=0)
@@ -136,7 +139,7 @@ def test_criterion_matches_the_reference_within_ulps(robot, rng):
         box = rb.stroke_bounds()
         Q = rng.uniform(box[:, 0] - 0.05, box[:, 1] + 0.05, (30, r))
         a = PathObjective(rb, points).criterion(Q)
-        b = kernels.CompiledObjective(rb, points).criterion(Q)
+        b = fitness_compiled.CompiledObjective(rb, points).criterion(Q)
         assert (a < 0).any() and (a > 0).any()
         np.testing.assert_array_equal(np.sign(b), np.sign(a))
         assert np.max(np.abs(b - a) / np.spacing(np.abs(a))) <= 8
@@ -154,7 +157,7 @@ def test_signed_criterion_matches_the_reference(robot, rng):
         free = PathObjective(rb, points).criterion(Q)
         for side in (1.0, -1.0):
             a = PathObjective(rb, points, side=side).criterion(Q)
-            b = kernels.CompiledObjective(rb, points, side=side).criterion(Q)
+            b = fitness_compiled.CompiledObjective(rb, points, side=side).criterion(Q)
             np.testing.assert_array_equal(np.sign(b), np.sign(a))
             assert np.max(np.abs(b - a) / np.spacing(np.abs(a))) <= 8
             # The accepted side keeps f; the other side scores -(f + 1e-12); infeasible as before.
@@ -167,7 +170,7 @@ def test_signed_criterion_matches_the_reference(robot, rng):
             np.testing.assert_array_equal(a[wrong], -(free[wrong] + 1e-12))
             np.testing.assert_array_equal(a[free < 0], free[free < 0])
     with pytest.raises(ValueError, match="side must be"):
-        kernels.CompiledObjective(robot, points, side=0.5)
+        fitness_compiled.CompiledObjective(robot, points, side=0.5)
 
 
 @pytest.mark.parametrize("early", [False, True])
@@ -182,7 +185,7 @@ def test_signed_optimizer_equals_spso(robot, early):
             for stop in ({"stagnation": 8, "max_evaluations": 50_000}, {"max_evaluations": 777, "swarm_size": 5}):
                 ref = spso.spso(PathObjective(rb, points, early=early, block_growth=1, side=side), rb.stroke_bounds(),
                                 bounded=early, rng=np.random.default_rng(seed), **stop)
-                fast = kernels.optimize_path(rb, points, early=early, side=side, rng=np.random.default_rng(seed),
+                fast = spso_compiled.optimize_path(rb, points, early=early, side=side, rng=np.random.default_rng(seed),
                                              **stop)
                 np.testing.assert_array_equal(fast.x, ref.x)
                 assert (fast.evaluations, fast.iterations, fast.message) == \
@@ -192,10 +195,12 @@ def test_signed_optimizer_equals_spso(robot, early):
 
 BITWISE = textwrap.dedent("""
     import math, numpy as np
-    from prrr_planner.core import kernels
-    from prrr_planner.core.fitness import PathObjective
-    from prrr_planner.core.paths import circle
-    from prrr_planner.core.robot import Robot
+    from prrr_planner.core import jit
+    from prrr_planner.core.optimize import fitness_compiled
+    from prrr_planner.core.optimize import spso_compiled
+    from prrr_planner.core.optimize.fitness import PathObjective
+    from prrr_planner.tools.paths import circle
+    from prrr_planner.core.kinematics.robot import Robot
     x = np.linspace(-1, 1, 100_001)
     assert (np.arccos(x) == np.array([math.acos(v) for v in x])).all(), "numpy still uses its own arccos"
     rng = np.random.default_rng(3)
@@ -207,15 +212,15 @@ BITWISE = textwrap.dedent("""
         Q = rng.uniform(box[:, 0] - 0.05, box[:, 1] + 0.05, (40, r))
         for side in (0.0, 1.0, -1.0):
             a = PathObjective(rb, points, side=side).criterion(Q)
-            b = kernels.CompiledObjective(rb, points, side=side).criterion(Q)
+            b = fitness_compiled.CompiledObjective(rb, points, side=side).criterion(Q)
             assert np.array_equal(a.view(np.int64), b.view(np.int64)), (r, side)
-        from prrr_planner.core.spso import spso
+        from prrr_planner.core.optimize.spso import spso
         pts = circle((0.55, 0.45), 0.15, 60)
         for early in (False, True):
             for side in (0.0, 1.0, -1.0):
                 ref = spso(PathObjective(rb, pts, early=early, block_growth=1, side=side), box, bounded=early,
                            stagnation=8, max_evaluations=50_000, rng=np.random.default_rng(r))
-                fast = kernels.optimize_path(rb, pts, early=early, stagnation=8, max_evaluations=50_000,
+                fast = spso_compiled.optimize_path(rb, pts, early=early, stagnation=8, max_evaluations=50_000,
                                              rng=np.random.default_rng(r), side=side)
                 assert ref.value == fast.value and np.array_equal(ref.x, fast.x)
     print("bitwise")
@@ -235,24 +240,24 @@ def test_kernel_steps_draw_numpys_stream():
     S, D = 9, 3
     rng_np, rng_nb = np.random.default_rng(11), np.random.default_rng(11)
     links = np.zeros((S, S), dtype=bool)
-    kernels._informant_links(rng_nb, links, S, 0.3)
+    spso_compiled._informant_links(rng_nb, links, S, 0.3)
     np.testing.assert_array_equal(links, spso.informant_links(rng_np, S, 0.3))
     g = np.empty(S, dtype=np.int64)
     pf = rng_np.normal(size=S)
     rng_nb.normal(size=S)
-    kernels._best_informants(links, pf, S, g)
+    spso_compiled._best_informants(links, pf, S, g)
     np.testing.assert_array_equal(g, spso.best_informants(links, pf))
     x, v, p = (rng_np.uniform(-1, 1, (S, D)) for _ in range(3))
     for _ in range(3):
         rng_nb.uniform(-1, 1, (S, D))
     xn, vn = spso.move(x, v, p, g, rng_np)
     xk, vk = x.copy(), v.copy()
-    kernels._move(rng_nb, xk, vk, p, g, S, np.array([spso.W, spso.C]), np.empty((S, D)), np.empty(S), np.empty(D))
+    spso_compiled._move(rng_nb, xk, vk, p, g, S, np.array([spso.W, spso.C]), np.empty((S, D)), np.empty(S), np.empty(D))
     np.testing.assert_array_equal(xk, xn)
     np.testing.assert_array_equal(vk, vn)
     lo, hi = np.full(D, -0.5), np.full(D, 0.5)
     xc, vc = spso.confine(xn, vn, lo, hi)
-    kernels._confine(xk, vk, lo, hi, S)
+    spso_compiled._confine(xk, vk, lo, hi, S)
     np.testing.assert_array_equal(xk, xc)
     np.testing.assert_array_equal(vk, vc)
     assert rng_np.bit_generator.state == rng_nb.bit_generator.state
@@ -264,7 +269,7 @@ def test_stable_order_of_the_early_fitness_handles_ties():
     order = np.arange(50)
     for _ in range(20):
         score = rng.integers(0, 6, 50).astype(float)          # many ties
-        kernels._sort_order(order, score)
+        fitness_compiled._sort_order(order, score)
         np.testing.assert_array_equal(order, np.argsort(score, kind="stable"))
 
 
@@ -285,12 +290,13 @@ def test_compiled_greedy_cover_equals_numpy_and_plain(rng):
 
 
 def test_warm_up_compiles_the_signatures_real_plans_use(planners):
-    kernels.warm_up()
-    before = {k: len(getattr(kernels, k).signatures) for k in ("_spso_kernel", "_greedy_dense_kernel")}
+    RedundancyPlanner.warm_up()
+    kernels = {"_spso_kernel": spso_compiled._spso_kernel, "_greedy_dense_kernel": cover._greedy_dense_kernel}
+    before = {k: len(f.signatures) for k, f in kernels.items()}
     assert all(n >= 1 for n in before.values())
     for variant in VARIANTS:
         assert planners[3].with_settings(variant=variant).plan(circle((0.6, 0.45), 0.1, 60)).success
-    after = {k: len(getattr(kernels, k).signatures) for k in before}
+    after = {k: len(f.signatures) for k, f in kernels.items()}
     assert after == before                    # nothing compiled again after warm_up
 
 
@@ -310,17 +316,18 @@ PLAN = textwrap.dedent("""
     import sys, warnings
     warnings.simplefilter("always")
     with warnings.catch_warnings(record=True) as caught:
-        from prrr_planner.core import jit, kernels
-        from prrr_planner.core.paths import circle
+        from prrr_planner.core import jit
+        from prrr_planner.core.optimize import spso_compiled
+        from prrr_planner.tools.paths import circle
         from prrr_planner.core.planner import RedundancyPlanner
         from prrr_planner.resources import default_map, default_robot_yaml
-        seconds = kernels.warm_up()
+        seconds = RedundancyPlanner.warm_up()
         planner = RedundancyPlanner.from_files(default_robot_yaml(), default_map(3), time_budget=None)
         plans = [planner.with_settings(variant=v).plan(circle((0.6, 0.45), 0.15, 100)) for v in ("c/m", "u/s")]
     assert all(p.success for p in plans), [p.message for p in plans]
-    print("file", kernels.__file__)
-    print("cache_dir", jit.CACHE_DIR, "caching", jit.caching(), "available", kernels.available())
-    print("hits", sum(kernels._spso_kernel.stats.cache_hits.values()) if kernels.available() else 0)
+    print("file", spso_compiled.__file__)
+    print("cache_dir", jit.CACHE_DIR, "caching", jit.caching(), "available", jit.available())
+    print("hits", sum(spso_compiled._spso_kernel.stats.cache_hits.values()) if jit.available() else 0)
     print("warnings", len([w for w in caught if issubclass(w.category, jit.KernelWarning)]))
     print("q_r", plans[0].q_r.tolist(), plans[0].evaluations)
 """)
@@ -387,7 +394,7 @@ def test_read_only_install_compiles_once_per_user(tmp_path):
         _make_writable(tmp_path)
     expected = tmp_path / "home" / ".cache" / "prrr_planner" / "numba"
     assert first["cache_dir"] == f"{expected} caching True available True"
-    assert any(expected.rglob("kernels._spso_kernel-*.nbi"))
+    assert any(expected.rglob("spso_compiled._spso_kernel-*.nbi"))
     assert not any(site.rglob("*.nbi"))                  # nothing written into the installed package
     assert first["hits"] == "0" and int(second["hits"]) >= 1
     assert first["warnings"] == second["warnings"] == "0"
@@ -398,12 +405,12 @@ FALLBACK = textwrap.dedent("""
     import sys, warnings
     sys.modules["numba"] = None                          # import numba now raises ImportError
     import numpy as np
-    from prrr_planner.core import kernels
+    from prrr_planner.core import jit
     from prrr_planner.core.jit import KernelWarning
-    from prrr_planner.core.paths import circle
+    from prrr_planner.tools.paths import circle
     from prrr_planner.core.planner import RedundancyPlanner
     from prrr_planner.resources import default_map, default_robot_yaml
-    assert not kernels.available() and kernels.warm_up() == 0.0
+    assert not jit.available() and RedundancyPlanner.warm_up() == 0.0
     planner = RedundancyPlanner.from_files(default_robot_yaml(), default_map(2), time_budget=None)
     path = circle((0.6, 0.45), 0.15, 100)
     with warnings.catch_warnings(record=True) as caught:
@@ -425,6 +432,6 @@ def test_without_numba_the_planner_falls_back_to_numpy_with_one_warning():
 
 def test_no_budget_means_the_default_budget(robot):
     rb = robot.with_redundancy(1)
-    res = kernels.optimize_path(rb, circle((0.6, 0.45), 0.1, 10), early=True, rng=0)
+    res = spso_compiled.optimize_path(rb, circle((0.6, 0.45), 0.1, 10), early=True, rng=0)
     assert res.evaluations == 10_000 and res.message == "FE budget of 10000 reached"
     assert math.isfinite(res.value)

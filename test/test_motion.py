@@ -15,12 +15,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from independent import independent_dexterity, independent_fk
 
+from prrr_planner.core.execution.motion_check import assemble_waypoints, check_motion, pose_distance_to_segment
+from prrr_planner.core.execution.timeline import Timeline
+from prrr_planner.core.execution.trajectory import JointTrajectory
 from prrr_planner.core.motion import MotionSettings, RobotState
-from prrr_planner.core.motion_check import assemble_waypoints, check_motion, pose_distance_to_segment
-from prrr_planner.core.paths import circle
 from prrr_planner.core.planner import RedundancyPlanner
-from prrr_planner.core.timeline import Timeline
-from prrr_planner.core.trajectory import JointTrajectory
+from prrr_planner.tools.paths import circle
 
 MAP3 = ROOT / "config" / "maps" / "radius_map_r3.npz"
 MIN_DEXTERITY = 0.05

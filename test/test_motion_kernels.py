@@ -10,15 +10,16 @@ import pytest
 from conftest import ROBOT_YAML, ROOT
 from test_motion import at_home, elbow_flip
 
-from prrr_planner.core import kernels
-from prrr_planner.core import motion_check as mc
+from prrr_planner.core import jit
+from prrr_planner.core.execution import motion_check as mc
+from prrr_planner.core.execution import motion_check_compiled as mcc
+from prrr_planner.core.execution.trajectory import JointTrajectory
+from prrr_planner.core.kinematics.robot import Robot
 from prrr_planner.core.motion import MotionSettings, RobotState
-from prrr_planner.core.paths import circle, figure_eight
 from prrr_planner.core.planner import RedundancyPlanner
-from prrr_planner.core.robot import Robot
-from prrr_planner.core.trajectory import JointTrajectory
+from prrr_planner.tools.paths import circle, figure_eight
 
-pytestmark = pytest.mark.skipif(not kernels.available(), reason="numba is not installed")
+pytestmark = pytest.mark.skipif(not jit.available(), reason="numba is not installed")
 MAP3 = ROOT / "config" / "maps" / "radius_map_r3.npz"
 
 
@@ -80,7 +81,7 @@ def test_sampling_is_the_splines(trajectories):
             hermite = t_r.velocities is not None
             vel = t_r.velocities if hermite else t_r.positions
             for t, row in zip(ts, expected):
-                mc._sample(t_r.times, t_r.positions, vel, hermite, t, q)
+                mcc._sample(t_r.times, t_r.positions, vel, hermite, t, q)
                 np.testing.assert_array_equal(q, row)
 
 
@@ -188,6 +189,6 @@ def test_short_and_moving_trajectories(planner):
 
 
 def test_kernels_release_the_gil():
-    assert mc._check_kernel.targetoptions.get("nogil") is True
-    assert mc._assemble_kernel.targetoptions.get("nogil") is True
+    assert mcc._check_kernel.targetoptions.get("nogil") is True
+    assert mcc._assemble_kernel.targetoptions.get("nogil") is True
     assert mc.warm_up() >= 0.0

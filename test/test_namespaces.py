@@ -17,8 +17,8 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 rclpy = pytest.importorskip("rclpy", reason="ROS 2 Jazzy (rclpy) is not installed")
 
-from prrr_planner.core.paths import circle  # noqa: E402
 from prrr_planner.nodes.client import running_nodes  # noqa: E402
+from prrr_planner.tools.paths import circle  # noqa: E402
 
 FAST = ["-p", "time_budget_ms:=20000.0", "-p", "stagnation:=25", "-p", "cartesian_speed_mps:=1.0",
         "-p", "reconfiguration_speed_mps:=0.5"]

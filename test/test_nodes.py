@@ -27,13 +27,13 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
+from prrr_planner.core.execution.timeline import Timeline  # noqa: E402
+from prrr_planner.core.execution.trajectory import JointTrajectory as CoreTrajectory  # noqa: E402
+from prrr_planner.core.kinematics.robot import Robot  # noqa: E402
 from prrr_planner.core.motion import RobotState  # noqa: E402
-from prrr_planner.core.paths import circle  # noqa: E402
 from prrr_planner.core.planner import RedundancyPlanner  # noqa: E402
-from prrr_planner.core.robot import Robot  # noqa: E402
-from prrr_planner.core.timeline import Timeline  # noqa: E402
-from prrr_planner.core.trajectory import JointTrajectory as CoreTrajectory  # noqa: E402
 from prrr_planner.nodes.client import ros_environment, running_nodes, start_node  # noqa: E402
+from prrr_planner.tools.paths import circle  # noqa: E402
 
 FAST = ["-p", "time_budget_ms:=20000.0", "-p", "stagnation:=25", "-p", "seed:=4", "-p", "max_poses:=500",
         "-p", "cartesian_speed_mps:=1.0", "-p", "reconfiguration_speed_mps:=0.5"]

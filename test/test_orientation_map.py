@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from prrr_planner.core.cover import greedy_cover_plain
-from prrr_planner.core.grid import grid_axis, rings
-from prrr_planner.core.map_file import (
+from prrr_planner.core.kinematics.robot import Robot
+from prrr_planner.core.maps.cover import greedy_cover_plain
+from prrr_planner.core.maps.grid import grid_axis, rings
+from prrr_planner.core.maps.map_file import (
     MapFileError,
     load_any_map,
     load_map,
@@ -20,23 +21,22 @@ from prrr_planner.core.map_file import (
     save_map,
     save_orientation_map,
 )
-from prrr_planner.core.orientation_cover import OrientationCoverer
-from prrr_planner.core.orientation_map import (
+from prrr_planner.core.maps.orientation_cover import OrientationCoverer
+from prrr_planner.core.maps.orientation_map import (
     OrientationMapSettings,
     ball_incidence,
     ball_offsets,
     build_orientation_map,
     phi_axis,
 )
-from prrr_planner.core.planner import RedundancyPlanner
-from prrr_planner.core.radius_map import (
+from prrr_planner.core.maps.radius_map import (
     RadiusMapSettings,
     build_radius_map,
     criterion_grid,
     feasible_grid,
     sample_actuators,
 )
-from prrr_planner.core.robot import Robot
+from prrr_planner.core.planner import RedundancyPlanner
 
 SMALL = OrientationMapSettings(delta=0.04, phi_step=0.3, phi_range=0.6, epsilon=0.1, samples=5, seed=3,
                                max_radius=0.12, workspace=((0.3, 0.9), (0.2, 0.8)))

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 from conftest import ROBOT_YAML, ROOT
 
-from prrr_planner.core.fitness import PathObjective
-from prrr_planner.core.map_file import load_map
-from prrr_planner.core.path_cover import resample_path
-from prrr_planner.core.paths import circle, figure_eight
+from prrr_planner.core.maps.map_file import load_map
+from prrr_planner.core.maps.path_cover import resample_path
+from prrr_planner.core.optimize.fitness import PathObjective
+from prrr_planner.core.optimize.spso import spso
 from prrr_planner.core.planner import PlannerSettings, RedundancyPlanner
-from prrr_planner.core.spso import spso
+from prrr_planner.tools.paths import circle, figure_eight
 
 MAP3 = ROOT / "config" / "maps" / "radius_map_r3.npz"
 L = 0.11547005383792516           # characteristic length of the shipped robot, m
@@ -99,7 +99,7 @@ def test_path_cover_equals_a_brute_force_greedy_cover(planner, rng, r):
     Ties between equal gains go to the disc whose last covered trajectory point comes first, then to
     the lowest grid index, in both. r = 1 has the largest discs, so its stencil prefixes are longest.
     """
-    from prrr_planner.core.cover import greedy_cover_plain
+    from prrr_planner.core.maps.cover import greedy_cover_plain
     if r != 3:
         planner = RedundancyPlanner.from_files(ROBOT_YAML, ROOT / "config" / "maps" / f"radius_map_r{r}.npz")
     m = planner.map
@@ -119,7 +119,7 @@ def test_path_cover_equals_a_brute_force_greedy_cover(planner, rng, r):
 
 
 def test_long_paths_take_the_sparse_cover_with_the_same_result(planner, rng, monkeypatch):
-    import prrr_planner.core.path_cover as path_cover
+    import prrr_planner.core.maps.path_cover as path_cover
     paths = random_paths(planner, rng, 4)
     dense = [planner.coverer.cover(X) for X in paths]
     monkeypatch.setattr(path_cover, "DENSE_LIMIT", 0)
@@ -348,8 +348,8 @@ def test_plan_without_start_is_unchanged_and_a_singular_start_is_refused(planner
 
 def test_signed_numpy_planner_equals_the_compiled_one(planner):
     """plan(poses, start) with the numpy reference (block_growth=1) and the compiled kernels: same q_r."""
-    from prrr_planner.core import kernels
-    if not kernels.available():
+    from prrr_planner.core import jit
+    if not jit.available():
         pytest.skip("numba is not installed")
     start = _home_state(planner.robot)
     path = circle((0.764, 0.291), 0.062, 60, phi=1.198)      # the free optimum is on the other side

@@ -13,10 +13,11 @@ from conftest import ROOT
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from prrr_planner.core.cover import disc_incidence, greedy_cover, greedy_cover_plain
-from prrr_planner.core.grid import grid_axis, rings
-from prrr_planner.core.map_file import MapFileError, load_map, save_map
-from prrr_planner.core.radius_map import (
+from prrr_planner.core.kinematics.robot import Robot
+from prrr_planner.core.maps.cover import disc_incidence, greedy_cover, greedy_cover_plain
+from prrr_planner.core.maps.grid import grid_axis, rings
+from prrr_planner.core.maps.map_file import MapFileError, load_map, save_map
+from prrr_planner.core.maps.radius_map import (
     RadiusMapSettings,
     build_radius_map,
     criterion_grid,
@@ -24,7 +25,6 @@ from prrr_planner.core.radius_map import (
     radius_from_criterion,
     sample_actuators,
 )
-from prrr_planner.core.robot import Robot
 
 SMALL = RadiusMapSettings(delta=0.03, epsilon=0.05, samples=6, seed=7, max_radius=0.15,
                           workspace=((0.2, 1.0), (0.0, 0.8)))

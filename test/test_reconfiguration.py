@@ -1,4 +1,4 @@
-"""The reconfiguration search (core/reconfiguration.py), its results executed and checked (no ROS)."""
+"""The reconfiguration search (core/execution/reconfiguration.py), its results executed and checked (no ROS)."""
 
 from __future__ import annotations
 
@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from conftest import random_feasible
 
-from prrr_planner.core import kernels
-from prrr_planner.core.motion_check import check_motion
-from prrr_planner.core.reconfiguration import search
-from prrr_planner.core.trajectory import build_trajectory, reconfiguration
+from prrr_planner.core import jit
+from prrr_planner.core.execution.motion_check import check_motion
+from prrr_planner.core.execution.reconfiguration import search
+from prrr_planner.core.execution.trajectory import build_trajectory, reconfiguration
 
 SPACING, MIN_DEX = 0.005, 0.05
 # From home, the straight lines to this (pose, λ) all fall below the minimum dexterity (found by a
@@ -110,7 +110,7 @@ def test_the_search_is_reproducible_with_a_seed(robot):
     assert a.nodes != c.nodes or not np.array_equal(a.poses, c.poses)   # the seed is used
 
 
-@pytest.mark.skipif(not kernels.available(), reason="numba is not installed")
+@pytest.mark.skipif(not jit.available(), reason="numba is not installed")
 def test_numpy_edge_checks_give_the_same_search(robot):
     start = home(robot)
     kw = {"spacing": SPACING, "min_dexterity": MIN_DEX, "time_budget": 10.0, "max_iterations": 20_000, "rng": 1}
@@ -144,8 +144,8 @@ def test_plan_motion_plans_on_the_robots_side(robot):
     from conftest import ROBOT_YAML, ROOT
 
     from prrr_planner.core.motion import RobotState, motion_for_plan
-    from prrr_planner.core.paths import circle
     from prrr_planner.core.planner import RedundancyPlanner
+    from prrr_planner.tools.paths import circle
     planner = RedundancyPlanner.from_files(ROBOT_YAML, ROOT / "config" / "maps" / "radius_map_r3.npz",
                                            time_budget=None, seed=0, min_dexterity=MIN_DEX)
     pose, lam, theta = home(robot)

@@ -44,7 +44,7 @@ def test_ik_fk_round_trip_1000_poses(robot, rng):
 def test_working_mode_changes_elbow(robot, rng):
     import dataclasses
 
-    from prrr_planner.core.robot import Robot
+    from prrr_planner.core.kinematics.robot import Robot
     poses, lam = random_feasible(robot, rng, 200)
     left = Robot(dataclasses.replace(robot.config, working_mode="elbow_left"))
     th_r, _ = robot.inverse_kinematics(poses, lam)
@@ -200,7 +200,7 @@ def test_forward_kinematics_reports_non_convergence(robot):
 def test_geometry_hash_tracks_geometry_not_redundancy(robot):
     import dataclasses
 
-    from prrr_planner.core.robot import Robot
+    from prrr_planner.core.kinematics.robot import Robot
     assert robot.geometry_hash() == robot.with_redundancy(1).geometry_hash()
     moved = Robot(dataclasses.replace(robot.config, characteristic_length=0.2))
     assert moved.geometry_hash() != robot.geometry_hash()

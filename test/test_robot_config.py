@@ -9,7 +9,7 @@ import pytest
 import yaml
 from conftest import ROBOT_YAML
 
-from prrr_planner.core.robot import Robot
+from prrr_planner.core.kinematics.robot import Robot
 
 BASE = yaml.safe_load(ROBOT_YAML.read_text())
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from prrr_planner.core.spso import Evaluated, spso
+from prrr_planner.core.optimize.spso import Evaluated, spso
 
 
 def sphere(X):
@@ -136,7 +136,7 @@ def test_bad_bounds(bounds, match):
 
 
 def test_steps_topology_informants_confinement():
-    from prrr_planner.core.spso import best_informants, confine, informant_links
+    from prrr_planner.core.optimize.spso import best_informants, confine, informant_links
     rng = np.random.default_rng(3)
     links = informant_links(rng, 40, 1.0 - (1.0 - 1.0 / 40) ** 3)
     assert links.shape == (40, 40) and links.diagonal().all()
@@ -152,7 +152,7 @@ def test_steps_topology_informants_confinement():
 
 
 def test_stop_rules_in_order():
-    from prrr_planner.core.spso import Swarm, stop_rule
+    from prrr_planner.core.optimize.spso import Swarm, stop_rule
     s = Swarm(np.zeros((2, 1)), np.zeros((2, 1)), np.zeros((2, 1)), np.zeros(2), 0, evaluations=100,
               since_improvement=5)
     assert stop_rule(s, 100, 0.0, None, None) == "FE budget of 100 reached"

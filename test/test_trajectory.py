@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from conftest import ROBOT_YAML, ROOT
 
-from prrr_planner.core.paths import circle
+from prrr_planner.core.execution.trajectory import build_trajectory, reconfiguration
 from prrr_planner.core.planner import RedundancyPlanner
-from prrr_planner.core.trajectory import build_trajectory, reconfiguration
+from prrr_planner.tools.paths import circle
 
 
 @pytest.fixture(scope="module")
@@ -91,7 +91,7 @@ def test_joint_limits_are_respected(plan_and_robot):
     """θ is unwrapped from the current angles; a start near the revolute limit would leave it: refused."""
     import dataclasses
 
-    from prrr_planner.core.robot import Robot
+    from prrr_planner.core.kinematics.robot import Robot
     plan, robot = plan_and_robot
     pose, lam, theta = home(robot)
     tight = Robot(dataclasses.replace(robot.config, revolute_limits=(-0.5, 0.5)))

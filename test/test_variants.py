@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
+from prrr_planner.core.optimize.variants import VARIANTS, Variant, get_variant
 from prrr_planner.core.planner import VARIANTS as PLANNER_VARIANTS
 from prrr_planner.core.planner import PlannerSettings
-from prrr_planner.core.variants import VARIANTS, Variant, get_variant
 
 PACKAGE = Path(__file__).resolve().parent.parent / "prrr_planner"
 

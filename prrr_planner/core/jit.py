@@ -107,3 +107,27 @@ def jit(fn=None, *, inline: bool = False, nogil: bool = False):
                           "compiled in every process. Set NUMBA_CACHE_DIR or ROS_HOME to a writable "
                           "directory.", KernelWarning, stacklevel=2)
     return numba.njit(cache=False, **options)(fn)
+
+
+def available() -> bool:
+    """Whether numba imported, i.e. the compiled kernels can run."""
+    return numba is not None
+
+
+_warned = False
+
+
+def use_compiled(requested: bool = True) -> bool:
+    """Whether to run the compiled kernels: ``requested`` and available; warns once if not available."""
+    global _warned
+    if not requested:
+        return False
+    if available():
+        return True
+    if not _warned:
+        _warned = True
+        warnings.warn(f"prrr_planner: numba is not available ({IMPORT_ERROR}); planning with the "
+                      "numpy reference, several times slower (pip install 'numba>=0.60')",
+                      KernelWarning, stacklevel=2)
+    return False
+

@@ -3,7 +3,7 @@
 :func:`plan_motion` is what :meth:`RedundancyPlanner.plan_motion` runs, the one place where "ok"
 is decided: a motion is returned as successful only if the plan is safe on every trajectory point,
 the trajectory from ``start`` exists, and the continuous motion (the controller's interpolation
-between waypoints, checked by :func:`~prrr_planner.core.motion_check.check_motion`) keeps the
+between waypoints, checked by :func:`~prrr_planner.core.execution.motion_check.check_motion`) keeps the
 dexterity at least ``min_dexterity``, every joint within its limits, and ends at the path's last
 pose within ``END_TOLERANCE`` (m and rad).
 """
@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .motion_check import MotionCheck, check_motion
-from .trajectory import JointTrajectory, build_trajectory
+from .execution.motion_check import MotionCheck, check_motion
+from .execution.trajectory import JointTrajectory, build_trajectory
 
 END_TOLERANCE = 1e-6          # m and rad: the executed end pose against the path's last pose
 
@@ -53,7 +53,7 @@ class MotionSettings:
     reconfiguration_speed : largest prismatic speed while reconfiguring, m/s.
     substeps : samples of the continuous motion checked between consecutive waypoints.
     reconfiguration_budget : wall-clock budget of the reconfiguration search when no straight line
-        to the path start is safe, s (see :func:`~prrr_planner.core.reconfiguration.search`).
+        to the path start is safe, s (see :func:`~prrr_planner.core.execution.reconfiguration.search`).
     seed : seed of the search's numpy Generator (the same seed and a search that ends within the
         budget give the same motion).
     """

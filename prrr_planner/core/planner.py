@@ -16,16 +16,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import kernels
-from .fitness import PathObjective
-from .map_file import load_any_map
-from .orientation_cover import OrientationCoverer
-from .orientation_map import OrientationMap
-from .path_cover import PathCoverer, resample_path
-from .radius_map import RadiusMap
-from .robot import Robot
-from .spso import spso
-from .variants import VARIANTS
+from . import jit
+from .kinematics.robot import Robot
+from .maps.map_file import load_any_map
+from .maps.orientation_cover import OrientationCoverer
+from .maps.orientation_map import OrientationMap
+from .maps.path_cover import PathCoverer, resample_path
+from .maps.radius_map import RadiusMap
+from .optimize import spso_compiled
+from .optimize.fitness import PathObjective
+from .optimize.spso import spso
+from .optimize.variants import VARIANTS
 
 
 @dataclass(frozen=True)
@@ -144,7 +145,7 @@ class RedundancyPlanner:
     Parameters
     ----------
     robot : the robot, with the redundancy r the map was built for.
-    radius_map : the map (see :func:`~prrr_planner.core.map_file.load_map`).
+    radius_map : the map (see :func:`~prrr_planner.core.maps.map_file.load_map`).
     settings : :class:`PlannerSettings`.
     """
 
@@ -173,6 +174,30 @@ class RedundancyPlanner:
         robot = robot.with_redundancy(radius_map.redundancy)
         radius_map = load_any_map(map_npz, robot, robot_yaml=str(robot_yaml))
         return cls(robot, radius_map, PlannerSettings(**settings))
+
+    @staticmethod
+    def warm_up() -> float:
+        """Compile (first start) or load from the cache (later starts) every kernel the planner runs.
+
+        Call it once before a real-time loop starts; afterwards the first plan is as fast as the rest.
+        The inputs have the types of real calls, so no kernel compiles again later.
+
+        Returns
+        -------
+        float
+            Seconds it took (0.0 without numba).
+        """
+        if not jit.available():
+            return 0.0
+        from .execution import motion_check
+        from .kinematics import compiled as kinematics_compiled
+        from .maps import cover
+        t0 = time.perf_counter()
+        spso_compiled.warm_up()
+        kinematics_compiled.warm_up()
+        cover.greedy_cover_dense(np.eye(3, dtype=bool), None, 1)
+        motion_check.warm_up()
+        return time.perf_counter() - t0
 
     def with_settings(self, **changes) -> RedundancyPlanner:
         """A planner sharing robot, map and disc queries, with some settings changed."""
@@ -283,8 +308,9 @@ class RedundancyPlanner:
         stops = {"swarm_size": s.swarm_size, "max_evaluations": s.max_evaluations, "time_budget": budget,
                  "stagnation": s.stagnation, "stagnation_tol": s.stagnation_tol,
                  "target": None if s.target is None else -s.target, "rng": np.random.default_rng(s.seed)}
-        if kernels.use_compiled(s.compiled):
-            result = kernels.optimize_path(self.robot, points, early=variant.early_termination, side=side, **stops)
+        if jit.use_compiled(s.compiled):
+            result = spso_compiled.optimize_path(self.robot, points, early=variant.early_termination, side=side,
+                                                 **stops)
         else:
             objective = PathObjective(self.robot, points, early=variant.early_termination,
                                       block_growth=s.block_growth, side=side)

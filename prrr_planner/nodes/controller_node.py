@@ -15,7 +15,7 @@ joint_states (sensor_msgs/JointState, out): all six joints at ``rate_hz``, stamp
 Trajectories are validated off the executor thread, in arrival order, so ``joint_states`` never
 stalls: names, sizes, finite values, times, limits, then the continuous motion as it will be executed
 (every waypoint and the interpolation between them assemble, in the working mode, without crossing
-a singularity; see ``core/motion_check.py``). A valid one takes over at its stamp, as
+a singularity; see ``core/execution/motion_check.py``). A valid one takes over at its stamp, as
 joint_trajectory_controller does: the motion running until then goes on. Its first point must be the
 state at that time (else its first point is reached from there). If execution ever fails the robot
 holds its last assembled state, and the next valid trajectory is accepted from there.
@@ -35,11 +35,12 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
-from prrr_planner.core import kernels, motion_check
-from prrr_planner.core.motion_check import BRANCH_TOLERANCE, check_motion, pose_distance_to_segment
-from prrr_planner.core.robot import Robot
-from prrr_planner.core.timeline import Timeline
-from prrr_planner.core.trajectory import JointTrajectory as CoreTrajectory
+from prrr_planner.core import jit
+from prrr_planner.core.execution import motion_check
+from prrr_planner.core.execution.motion_check import BRANCH_TOLERANCE, check_motion, pose_distance_to_segment
+from prrr_planner.core.execution.timeline import Timeline
+from prrr_planner.core.execution.trajectory import JointTrajectory as CoreTrajectory
+from prrr_planner.core.kinematics.robot import Robot
 from prrr_planner.nodes.cdr import decode_joint_trajectory, encode_joint_state, header_stamp
 from prrr_planner.nodes.common import COMMANDS, LATCHED, TRAJECTORIES, Diagnostics, Param, declare, help_text, robot_id
 from prrr_planner.nodes.conversions import MessageError, pose_msg
@@ -132,7 +133,7 @@ class ControllerNode(Node):
         self.create_timer(1.0, self._diagnose)
         self.add_on_set_parameters_callback(self._on_parameters)
         self._publish_markers()
-        if kernels.available():            # compile (first start) or load the validation kernels now
+        if jit.available():            # compile (first start) or load the validation kernels now
             motion_check.warm_up()
         self.get_logger().info(f"ready: {len(self.names)} joints, home pose {self.pose.tolist()}; trajectories on "
                                f"{self.sub_trajectory.topic_name}, joint states on {self.pub_joints.topic_name}")

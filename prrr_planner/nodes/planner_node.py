@@ -36,12 +36,13 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
-from prrr_planner.core import jit, kernels, motion_check
-from prrr_planner.core.map_file import load_any_map
+from prrr_planner.core import jit
+from prrr_planner.core.execution import motion_check
+from prrr_planner.core.execution.timeline import Timeline
+from prrr_planner.core.kinematics.robot import Robot
+from prrr_planner.core.maps.map_file import load_any_map
 from prrr_planner.core.motion import MotionSettings, RobotState, motion_for_plan
 from prrr_planner.core.planner import Plan, PlannerSettings, RedundancyPlanner
-from prrr_planner.core.robot import Robot
-from prrr_planner.core.timeline import Timeline
 from prrr_planner.nodes.cdr import decode_path, encode_joint_state, encode_joint_trajectory, header_stamp
 from prrr_planner.nodes.common import (
     COMMANDS,
@@ -188,11 +189,11 @@ class PlannerNode(Node):
     # -- configuration ----------------------------------------------------------------------------
     def _warm_up(self, values: dict) -> None:
         """Compile (or load from the cache) the kernels and run one plan, so the first path is as fast as the rest."""
-        if kernels.available():
+        if jit.available():
             where = jit.CACHE_DIR or "no cache: every start compiles"
             self.get_logger().info(f"compiling kernels, first start only (cache: {where})")
             t0 = time.perf_counter()
-            kernels.warm_up()
+            RedundancyPlanner.warm_up()
             motion_check.warm_up()
             self.get_logger().info(f"kernels ready in {time.perf_counter() - t0:.1f} s")
         home = self.robot.config.home_pose

@@ -9,7 +9,7 @@ import rclpy
 import yaml
 from rclpy.executors import ExternalShutdownException
 
-from prrr_planner.core.robot_config import yaml_problem
+from prrr_planner.core.kinematics.config import yaml_problem
 
 EXIT_CONFIG = 2                # a configuration the node refuses (bad parameter, file or robot)
 

@@ -19,13 +19,13 @@ from pathlib import Path
 
 import numpy as np
 
-from prrr_planner.core.fitness import PathObjective
-from prrr_planner.core.map_file import load_map
-from prrr_planner.core.paths import circle
+from prrr_planner.core.kinematics.robot import Robot
+from prrr_planner.core.maps.map_file import load_map
+from prrr_planner.core.optimize.fitness import PathObjective
+from prrr_planner.core.optimize.spso import spso
 from prrr_planner.core.planner import VARIANTS, PlannerSettings, RedundancyPlanner
-from prrr_planner.core.robot import Robot
-from prrr_planner.core.spso import spso
 from prrr_planner.resources import default_map, default_robot_yaml
+from prrr_planner.tools.paths import circle
 
 # Table II of Niemann et al. (AIM 2013): mean FEs and mean time [ms] (Matlab, i7-2640M).
 PAPER = {

@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 
-from prrr_planner.core.robot import Robot
+from prrr_planner.core.kinematics.robot import Robot
 from prrr_planner.resources import default_robot_yaml
 
 
@@ -45,13 +45,15 @@ def main(argv=None) -> int:
 
 def bench_compiled(robot: Robot, points: np.ndarray, lambdas: np.ndarray, repeats: int) -> None:
     """The compiled criterion (core/kernels.py), one (point, λ) pair at a time as the fitness calls it."""
-    from prrr_planner.core import kernels
+    from prrr_planner.core import jit
+    from prrr_planner.core.optimize import fitness_compiled
+    from prrr_planner.core.planner import RedundancyPlanner
 
-    if not kernels.available():
+    if not jit.available():
         print("compiled criterion: numba missing")
         return
-    kernels.warm_up()
-    objective = kernels.CompiledObjective(robot.with_redundancy(3), points)
+    RedundancyPlanner.warm_up()
+    objective = fitness_compiled.CompiledObjective(robot.with_redundancy(3), points)
     q = lambdas[:, list(robot.with_redundancy(3).free_actuators)]
     objective.criterion(q)
     times = []
@@ -66,9 +68,9 @@ def bench_compiled(robot: Robot, points: np.ndarray, lambdas: np.ndarray, repeat
 
 def bench_cover(repeats: int) -> None:
     """Resampling and path cover of a 220-point circle (r = 0.175 m) with each shipped map."""
-    from prrr_planner.core.paths import circle
     from prrr_planner.core.planner import RedundancyPlanner
     from prrr_planner.resources import default_map, default_robot_yaml
+    from prrr_planner.tools.paths import circle
 
     for r in (1, 2, 3):
         planner = RedundancyPlanner.from_files(default_robot_yaml(), default_map(r))

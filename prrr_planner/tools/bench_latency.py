@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from prrr_planner.core.map_file import load_map
-from prrr_planner.core.path_cover import PathCoverer
-from prrr_planner.core.paths import circle
+from prrr_planner.core.maps.map_file import load_map
+from prrr_planner.core.maps.path_cover import PathCoverer
 from prrr_planner.resources import default_map
+from prrr_planner.tools.paths import circle
 from prrr_planner.tools.ros_env import loopback_domain
 
 

@@ -41,7 +41,6 @@ def cases(poses: int, points: int):
     from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import JointTrajectory
 
-    from prrr_planner.core.paths import circle
     from prrr_planner.nodes import cdr
     from prrr_planner.nodes.conversions import (
         path_to_poses,
@@ -50,6 +49,7 @@ def cases(poses: int, points: int):
         trajectory_arrays,
         trajectory_msg,
     )
+    from prrr_planner.tools.paths import circle
 
     names = ("prismatic_1", "prismatic_2", "prismatic_3", "revolute_1", "revolute_2", "revolute_3")
     lower, upper = np.r_[[-0.5] * 3, [-7.0] * 3], np.r_[[0.8] * 3, [7.0] * 3]

@@ -20,12 +20,12 @@ import time
 
 import numpy as np
 
-from prrr_planner.core import kernels
-from prrr_planner.core.map_file import load_map
-from prrr_planner.core.paths import circle
+from prrr_planner.core import jit
+from prrr_planner.core.kinematics.robot import Robot
+from prrr_planner.core.maps.map_file import load_map
 from prrr_planner.core.planner import VARIANTS, PlannerSettings, RedundancyPlanner
-from prrr_planner.core.robot import Robot
 from prrr_planner.resources import default_map, default_robot_yaml
+from prrr_planner.tools.paths import circle
 
 RADIUS = 0.175
 
@@ -115,7 +115,7 @@ def bench_motion_check(robot: Robot, cases: int, seed: int, substeps: int = 4, r
     Trajectories of about 256 waypoints: 221-point circles of radius 0.1 m planned from home (r = 3);
     assemble_waypoints on 25,000 waypoints (the trajectories' waypoints repeated).
     """
-    from prrr_planner.core import motion_check as mc
+    from prrr_planner.core.execution import motion_check as mc
     from prrr_planner.core.motion import RobotState
 
     rb = robot.with_redundancy(3)
@@ -165,8 +165,8 @@ def main(argv=None) -> int:
                     help="only the path cover and motion check sections (no plan timings)")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
-    seconds = kernels.warm_up()
-    print(f"kernels ready in {seconds:.2f} s (numba {'available' if kernels.available() else 'MISSING'})")
+    seconds = RedundancyPlanner.warm_up()
+    print(f"kernels ready in {seconds:.2f} s (numba {'available' if jit.available() else 'MISSING'})")
     modes = ["compiled"] if args.compiled_only else ["compiled", "numpy"]
     robot = Robot.from_yaml(args.robot)
     for r in args.redundancy:

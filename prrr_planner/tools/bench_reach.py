@@ -28,14 +28,13 @@ import time
 
 import numpy as np
 
-from prrr_planner.core import kernels
-from prrr_planner.core.map_file import load_map
+from prrr_planner.core.execution.reconfiguration import search
+from prrr_planner.core.kinematics.robot import Robot
+from prrr_planner.core.maps.map_file import load_map
 from prrr_planner.core.motion import MotionSettings, RobotState, motion_for_plan
-from prrr_planner.core.paths import circle
 from prrr_planner.core.planner import PlannerSettings, RedundancyPlanner
-from prrr_planner.core.reconfiguration import search
-from prrr_planner.core.robot import Robot
 from prrr_planner.resources import default_map, default_robot_yaml
+from prrr_planner.tools.paths import circle
 
 YAW = 1.2                      # rad
 RADII = (0.06, 0.1)            # m
@@ -79,7 +78,7 @@ def main(argv=None) -> int:
                         help="minimum dexterity of the goal cases (default: --min-dexterity)")
     args = parser.parse_args(argv)
 
-    kernels.warm_up()
+    RedundancyPlanner.warm_up()
     robot = Robot.from_yaml(default_robot_yaml()).with_redundancy(args.redundancy)
     planner = RedundancyPlanner(robot, load_map(default_map(args.redundancy), robot),
                                 PlannerSettings(min_dexterity=args.min_dexterity))

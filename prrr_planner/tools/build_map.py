@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from prrr_planner.core.map_file import save_map, save_orientation_map
-from prrr_planner.core.orientation_map import OrientationMapSettings, build_orientation_map
-from prrr_planner.core.radius_map import RadiusMapSettings, build_radius_map
-from prrr_planner.core.robot import Robot
+from prrr_planner.core.kinematics.robot import Robot
+from prrr_planner.core.maps.map_file import save_map, save_orientation_map
+from prrr_planner.core.maps.orientation_map import OrientationMapSettings, build_orientation_map
+from prrr_planner.core.maps.radius_map import RadiusMapSettings, build_radius_map
 from prrr_planner.resources import default_map, default_robot_yaml
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from prrr_planner.core.paths import circle, figure_eight
+from prrr_planner.tools.paths import circle, figure_eight
 from prrr_planner.tools.ros_env import loopback_domain
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from prrr_planner.core.map_file import load_map, load_orientation_map, map_kind
+from prrr_planner.core.maps.map_file import load_map, load_orientation_map, map_kind
 from prrr_planner.resources import default_map
 
 

@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from prrr_planner.core.paths import circle
+from prrr_planner.tools.paths import circle
 from prrr_planner.tools.ros_env import loopback_domain
 
 GAP_LIMIT_S = 0.050            # issue 8: no gap over 50 ms in the 100 Hz joint_states

@@ -9,7 +9,7 @@ or type-two singularity crossed) and the dexterity at least ``min_dexterity`` (a
 RRT-Connect (Kuffner & LaValle 2000) with a greedy shortcut, within a wall-clock budget. Every edge
 is checked by dense sampling: steps ≤ ``spacing`` in the pose metric (x, y, L·φ) and in λ (Euclidean
 norms), the spacing of the trajectory's waypoints, which the downstream check of the executed motion
-(:mod:`~prrr_planner.core.motion_check`) samples finer still. The result is densified to the same
+(:mod:`~prrr_planner.core.execution.motion_check`) samples finer still. The result is densified to the same
 spacing. With the compiled kernels (numba) an edge check walks the samples one at a time and stops
 at the first unsafe one; without them numpy checks all samples at once.
 
@@ -29,8 +29,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import kernels
-from .robot import Robot
+from .. import jit
+from ..kinematics import compiled as kinematics_compiled
+from ..kinematics.robot import Robot
 
 _STEP = 0.1              # RRT extension step in the metric (x, y, L·φ, λ), m
 _PHI_MARGIN = 0.6        # the search samples φ this far beyond the start's and goal's, rad
@@ -71,7 +72,7 @@ class _Edges:
         self.weights = np.array([1.0, 1.0, robot.config.characteristic_length, 1.0, 1.0, 1.0])
         self.compiled = compiled
         if compiled:
-            self.geo, self.scal = kernels.geometry(robot, side)
+            self.geo, self.scal = kinematics_compiled.geometry(robot, side)
             pj = robot.config.platform_joints
             self.pj = tuple(float(v) for v in np.r_[pj[:, 0], pj[:, 1]])
 
@@ -99,7 +100,7 @@ class _Edges:
         """(safe leading samples, steps n) of the segment a ↦ b; n + 1 safe samples: all of it."""
         n = self.steps(a, b) if n is None else n
         if self.compiled:
-            return kernels.segment_prefix(a, b, n, self.geo, self.scal, self.pj, self.floor), n
+            return kinematics_compiled.segment_prefix(a, b, n, self.geo, self.scal, self.pj, self.floor), n
         ok = self.safe(self.samples(a, b, n))
         return (n + 1 if ok.all() else int(np.argmin(ok))), n
 
@@ -179,7 +180,7 @@ def search(robot: Robot, start_pose, start_lambdas, goal_pose, goal_lambdas, *, 
     p1[2] = p0[2] + np.angle(np.exp(1j * (p1[2] - p0[2])))          # turn the short way
     a, b = np.r_[p0, l0], np.r_[p1, l1]
     side = float(robot.singularity_side(p0[None], l0)[0])
-    edges = _Edges(robot, side, min_dexterity, spacing, kernels.use_compiled(compiled))
+    edges = _Edges(robot, side, min_dexterity, spacing, jit.use_compiled(compiled))
     ends = edges.safe(np.vstack([a, b]))
     refusal = f"reconfiguration from the current state to the path start is not safe (min dexterity {min_dexterity}): "
     if side == 0.0 or not ends[0]:

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from .. import jit
+from ..jit import jit as compiled_function
 from .grid import rings
 
 
@@ -72,9 +74,8 @@ def greedy_cover(incidence, *, progress: Callable[[int, int], None] | None = Non
     if isinstance(incidence, np.ndarray):
         inc = incidence.astype(bool, copy=False)
         if _compiled(compiled):
-            from . import kernels
             rank, scale = _keys(np.zeros(inc.shape[0], dtype=np.int64), priority)
-            chosen, covered_by = kernels.greedy_cover_dense(inc, None if priority is None else rank, scale)
+            chosen, covered_by = greedy_cover_dense(inc, None if priority is None else rank, scale)
             return Cover(chosen, covered_by)
         return _greedy_cover_dense(inc, priority)
     inc = sp.csr_matrix(incidence, dtype=bool)
@@ -107,8 +108,7 @@ def _compiled(requested: bool | None) -> bool:
     """Whether to run the compiled greedy: as requested, or (None) whenever numba is available."""
     if requested is False:
         return False
-    from . import kernels  # imports numba: only when a dense cover is first asked for
-    return kernels.use_compiled(True) if requested else kernels.available()
+    return jit.use_compiled(True) if requested else jit.available()
 
 
 def _keys(counts: np.ndarray, priority: np.ndarray | None) -> tuple[np.ndarray, int]:
@@ -169,3 +169,48 @@ def greedy_cover_plain(incidence, priority: np.ndarray | None = None) -> Cover:
         covered_by[new] = j
         chosen.append(j)
     return Cover(np.asarray(chosen, dtype=np.int64), covered_by)
+
+
+# -- the greedy cover ----------------------------------------------------------------------------
+@compiled_function
+def _greedy_dense_kernel(by_element, rank, scale):
+    """Greedy set cover of a dense (n_elements, n_sets) incidence; keys gain·scale + rank (see cover._keys)."""
+    n_elements, n_sets = by_element.shape
+    gains = np.zeros(n_sets, dtype=np.int64)
+    for e in range(n_elements):               # branch-free row sweeps: LLVM vectorizes them
+        row = by_element[e]
+        for j in range(n_sets):
+            gains[j] += np.int64(row[j])
+    for j in range(n_sets):
+        gains[j] = gains[j] * scale + rank[j]
+    uncovered = np.ones(n_elements, dtype=np.bool_)
+    covered_by = np.full(n_elements, -1, dtype=np.int64)
+    chosen = np.empty(n_sets, dtype=np.int64)
+    picks = 0
+    while n_sets > 0:
+        j = 0
+        for c in range(1, n_sets):
+            if gains[c] > gains[j]:
+                j = c
+        if gains[j] < scale:                  # gain 0: nothing left to cover
+            break
+        for e in range(n_elements):
+            if uncovered[e] and by_element[e, j]:
+                uncovered[e] = False
+                covered_by[e] = j
+                row = by_element[e]
+                for c in range(n_sets):       # every set holding e loses one
+                    gains[c] -= scale * np.int64(row[c])
+        chosen[picks] = j
+        picks += 1
+    return chosen[:picks].copy(), covered_by
+
+
+def greedy_cover_dense(incidence: np.ndarray, rank: np.ndarray | None, scale: int) -> tuple[np.ndarray, np.ndarray]:
+    """Compiled dense greedy: (chosen (K,), covered_by (n_elements,)) for an (n_sets, n_elements) bool array.
+
+    ``rank`` and ``scale`` are the tie-break keys of ``cover._keys`` (None: no priority).
+    """
+    by_element = np.ascontiguousarray(np.asarray(incidence, dtype=np.bool_).T)    # a view for path covers
+    r = np.zeros(by_element.shape[1], dtype=np.int64) if rank is None else np.ascontiguousarray(rank, np.int64)
+    return _greedy_dense_kernel(by_element, r, int(scale))

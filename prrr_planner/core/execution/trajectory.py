@@ -4,7 +4,7 @@ The redundant actuators move to q_r while the platform goes from where it is to 
 pose (the paper's selective discrete strategy: λ is locked during the path). The reconfiguration is
 checked for reachability, the side of the type-two singularities and minimum dexterity at every
 sample; three straight orders of motion are tried (together, actuators first, platform first), then
-a search (core/reconfiguration.py) within a time budget. Joint order is
+a search (core/execution/reconfiguration.py) within a time budget. Joint order is
 (λ_1, λ_2, λ_3, θ_1, θ_2, θ_3), the order of ``RobotConfig.joint_names``.
 """
 
@@ -16,7 +16,7 @@ from functools import cached_property
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline, make_interp_spline
 
-from .robot import Robot
+from ..kinematics.robot import Robot
 
 _MIN_SEGMENT_S = 0.1          # shortest reconfiguration, s
 
@@ -145,7 +145,7 @@ def reconfiguration(robot: Robot, start_pose, start_lambdas, goal_pose, goal_lam
     """Sampled (poses (n, 3), λ (n, 3)) from the current state to the path start, or a reason.
 
     The straight lines first (together, actuators first, platform first), then a search within
-    ``time_budget`` s (see :func:`~prrr_planner.core.reconfiguration.search`; ``rng`` seeds it); steps
+    ``time_budget`` s (see :func:`~prrr_planner.core.execution.reconfiguration.search`; ``rng`` seeds it); steps
     ≤ ``spacing`` in (x, y, L·φ) and in λ. Returns the samples and how they were found, or empty
     arrays and the reason if no safe motion (reachable, same side of the type-two singularities,
     dexterity ≥ ``min_dexterity``) was found.

@@ -21,7 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .robot_config import RobotConfig, load_robot_config
+from .config import RobotConfig, load_robot_config
 
 # Rows of A other than k, in cyclic order: a_{k+1} × a_{k+2} is column k of adj(A).
 _NEXT = np.array([1, 2, 0])

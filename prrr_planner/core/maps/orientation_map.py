@@ -30,11 +30,11 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
+from ..jit import jit
+from ..kinematics.robot import Robot
 from .cover import greedy_cover
 from .grid import grid_axis
-from .jit import jit
 from .radius_map import MapMeta, criterion_grid, feasible_grid, sample_actuators
-from .robot import Robot
 
 KIND = "orientation_map"
 CRITERION = "dexterity 1/cond(J_h), J_h = diag(1, 1, L) A^-1 B"

@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..kinematics.robot import Robot
 from .cover import disc_incidence, greedy_cover
 from .grid import grid_axis, rings
-from .robot import Robot
 
 
 @dataclass(frozen=True)

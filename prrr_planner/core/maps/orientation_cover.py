@@ -21,8 +21,9 @@ import numpy as np
 import scipy.sparse as sp
 from scipy import ndimage
 
+from ..jit import available as numba_available
+from ..jit import jit
 from .cover import greedy_cover
-from .jit import jit
 from .orientation_map import OrientationMap
 from .path_cover import DENSE_LIMIT, PathCover, greedy_over_pairs
 
@@ -184,8 +185,7 @@ class OrientationCoverer:
 
 
 def _compiled_available() -> bool:
-    from . import kernels  # numba's availability is decided there (one warning for the whole package)
-    return kernels.available()
+    return numba_available()
 
 
 @jit

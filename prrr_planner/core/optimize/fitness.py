@@ -1,7 +1,7 @@
 """The objective F(O, q) = min over O of f(o, q) (Eq. 3), unchanged and early-terminating (Sec. III-C).
 
 Both forms are vectorised over the swarm and count FEs exactly: one FE is one f at one (o, q) pair.
-For :func:`~prrr_planner.core.spso.spso`, which minimises, they return -F.
+For :func:`~prrr_planner.core.optimize.spso.spso`, which minimises, they return -F.
 
 The early-terminating form exploits that PSO only accepts a position that beats the particle's
 personal best: the running minimum over the points can only fall, so a particle is closed as soon
@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .robot import Robot
+from ..kinematics.robot import Robot
 from .spso import Evaluated
 
 

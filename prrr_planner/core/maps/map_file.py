@@ -15,10 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..kinematics.robot import Robot
 from .orientation_map import CRITERION, CRITERION_VERSION, OrientationMap
 from .orientation_map import KIND as ORIENTATION_KIND
 from .radius_map import RadiusMap
-from .robot import Robot
 
 RADIUS_KIND = "radius_map"          # 2-D maps written before kinds existed have no 'kind': this one
 FORMAT_VERSION = 1

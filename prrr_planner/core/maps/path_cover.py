@@ -21,8 +21,9 @@ import numpy as np
 import scipy.sparse as sp
 from scipy import ndimage
 
+from ..jit import available as numba_available
+from ..jit import jit
 from .cover import greedy_cover
-from .jit import jit
 from .radius_map import RadiusMap
 
 # Largest dense (trajectory point x candidate disc) incidence, in cells (= bytes). Above it the
@@ -236,8 +237,7 @@ class PathCoverer:
 
 
 def _compiled_available() -> bool:
-    from . import kernels  # numba's availability is decided there (one warning for the whole package)
-    return kernels.available()
+    return numba_available()
 
 
 @jit(inline=False)
