@@ -36,7 +36,7 @@ def test_plans_are_bitwise_those_of_the_corpus(recorded, compiled):
 
 @pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "numpy"])
 def test_motions_and_hand_overs_are_bitwise_those_of_the_corpus(recorded, compiled):
-    _compare(recorded, corpus.motion_cases(compiled), f"motion/{'jit' if compiled else 'ref'}/")
+    _compare(recorded, corpus.motion_cases(compiled, recorded), f"motion/{'jit' if compiled else 'ref'}/")
 
 
 def test_the_corpus_holds_refusals_and_hand_overs(recorded):

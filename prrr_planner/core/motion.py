@@ -42,6 +42,19 @@ class RobotState:
                 raise ValueError(f"RobotState.{name} must be {shape} finite values; got {value!r}")
             object.__setattr__(self, name, value)
 
+    @classmethod
+    def at_rest(cls, robot, pose=None) -> RobotState:
+        """The robot at rest at ``pose`` (3,) (default: the config's ``home_pose``) with every λ = 0.
+
+        θ is the inverse kinematics of the pose in the configured working mode; ValueError if the pose is
+        unreachable with λ = 0.
+        """
+        pose = np.asarray(robot.config.home_pose if pose is None else pose, dtype=np.float64).reshape(3)
+        ik = robot.inverse_kinematics(pose[None], np.zeros(3))
+        if not ik.feasible[0]:
+            raise ValueError(f"pose {pose.tolist()} is unreachable with every lambda = 0")
+        return cls(pose, np.r_[np.zeros(3), ik.theta[0]])
+
 
 @dataclass(frozen=True)
 class MotionSettings:

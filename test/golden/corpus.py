@@ -71,6 +71,16 @@ def at_home(robot):
     return RobotState(pose, np.r_[np.zeros(3), robot.inverse_kinematics(pose[None], np.zeros(3)).theta[0]])
 
 
+def _start_record(start) -> dict:
+    return {"start_pose": start.pose, "start_joints": start.joints, "start_velocities": start.velocities}
+
+
+def _recorded_start(recorded: dict, key: str):
+    """The start state stored with case ``key`` (exact floats: replay does not depend on today's FK)."""
+    from prrr_planner.core.motion import RobotState
+    return RobotState(*(recorded[f"{key}/start_{n}"] for n in ("pose", "joints", "velocities")))
+
+
 def _motion_record(m) -> dict:
     out = {"success": np.bool_(m.success), "message": np.str_(m.message), "q_r": m.plan.q_r}
     if m.trajectory is not None:
@@ -99,8 +109,11 @@ def plan_cases(compiled: bool):
         yield f"plan/{tag}/demanding/{i}", _plan_record(planner.plan(path))
 
 
-def motion_cases(compiled: bool):
-    """Yield (key, record): motions from home, then hand-overs to the robot moving on the previous one."""
+def motion_cases(compiled: bool, recorded: dict | None = None):
+    """Yield (key, record): motions from home, then hand-overs to the robot moving on the previous one.
+
+    With ``recorded`` (a loaded corpus) the moving starts are the recorded ones, not computed anew.
+    """
     from prrr_planner.core.motion import MotionSettings, RobotState
     planner = _planner(3, "c/m", compiled, min_dexterity=0.6)
     settings = MotionSettings(reconfiguration_budget=30.0, seed=0)
@@ -114,11 +127,15 @@ def motion_cases(compiled: bool):
         if previous is not None and previous.success:
             tr = previous.trajectory
             t = tr.times[len(tr.times) * 2 // 3] + 0.3 * (tr.times[1] - tr.times[0])
-            js = tr.sample(t)
-            seed = js.segment[0]
-            fk = planner.robot.forward_kinematics(js.positions[0, 3:], js.positions[0, :3], tr.poses[seed])
-            start = RobotState(fk.pose, js.positions[0], js.velocities[0])
-            yield f"motion/{tag}/moving/{i}", _motion_record(planner.plan_motion(path, start, settings))
+            key = f"motion/{tag}/moving/{i}"
+            if recorded is None:
+                js = tr.sample(t)
+                seed = js.segment[0]
+                fk = planner.robot.forward_kinematics(js.positions[0, 3:], js.positions[0, :3], tr.poses[seed])
+                start = RobotState(fk.pose, js.positions[0], js.velocities[0])
+            else:
+                start = _recorded_start(recorded, key)
+            yield key, {**_start_record(start), **_motion_record(planner.plan_motion(path, start, settings))}
         previous = m if m.success else previous
         if i < 4:                 # a start velocity the interpolation cannot take: refused by the motion check
             wild = RobotState(home.pose, home.joints, np.array([0.0, 0.0, 0.0, 40.0, -40.0, 40.0]) * (i + 1) / 4)
