@@ -6,7 +6,10 @@ import numpy as np
 import pytest
 from conftest import ROBOT_YAML, ROOT
 
-from prrr_planner.core.execution.trajectory import build_trajectory, reconfiguration
+from prrr_planner.core.execution.reconfiguration import search
+from prrr_planner.core.execution.settings import MotionSettings
+from prrr_planner.core.execution.trajectory import build_trajectory
+from prrr_planner.core.motion import RobotState
 from prrr_planner.core.planner import RedundancyPlanner
 from prrr_planner.tools.paths import circle
 
@@ -21,15 +24,13 @@ def plan_and_robot():
 
 
 def home(robot):
-    pose = robot.config.home_pose
-    return pose, np.zeros(3), robot.inverse_kinematics(pose[None], np.zeros(3)).theta[0]
+    start = RobotState.at_rest(robot)
+    return start.pose, start.joints[:3], start.joints[3:]
 
 
 def from_home(plan, robot, cartesian_speed=0.1, reconfiguration_speed=0.05, min_dexterity=0.05):
-    pose, lam, theta = home(robot)
-    return build_trajectory(robot, plan.trajectory_points, plan.lambdas, start_pose=pose, start_lambdas=lam,
-                            start_theta=theta, cartesian_speed=cartesian_speed,
-                            reconfiguration_speed=reconfiguration_speed, min_dexterity=min_dexterity)
+    return build_trajectory(robot, plan, RobotState.at_rest(robot),
+                            MotionSettings(cartesian_speed, reconfiguration_speed), min_dexterity=min_dexterity)
 
 
 def test_trajectory_structure(plan_and_robot):
@@ -74,17 +75,19 @@ def test_unsafe_reconfiguration_is_refused(plan_and_robot):
     pose, lam, _ = home(robot)
     res = from_home(plan, robot, min_dexterity=0.999)
     assert not res.success and "not safe (min dexterity 0.999)" in res.message
-    poses, lams, how = reconfiguration(robot, pose, lam, plan.trajectory_points[0], plan.lambdas, spacing=0.005,
-                                       min_dexterity=0.0)
-    assert how in ("together", "actuators first", "platform first")
+    assert res.reconfiguration is not None and not res.reconfiguration.success
+    r = search(robot, pose, lam, plan.trajectory_points[0], plan.lambdas, spacing=0.005, min_dexterity=0.0)
+    poses, lams = r.poses, r.lambdas
+    assert r.method in ("together", "actuators first", "platform first")
     assert np.max(np.linalg.norm(np.diff(poses[:, :2], axis=0), axis=1)) <= 0.005 + 1e-12
     np.testing.assert_allclose(lams[-1], plan.lambdas)
 
 
-def test_bad_speeds(plan_and_robot):
-    plan, robot = plan_and_robot
-    res = from_home(plan, robot, cartesian_speed=0.0, min_dexterity=0.0)
-    assert not res.success and "speeds must be > 0" in res.message
+def test_bad_speeds_name_the_parameter():
+    with pytest.raises(ValueError, match="cartesian_speed must be a finite speed > 0 m/s, got 0.0"):
+        MotionSettings(cartesian_speed=0.0)
+    with pytest.raises(ValueError, match="reconfiguration_speed must be a finite speed > 0 m/s, got -1"):
+        MotionSettings(reconfiguration_speed=-1)
 
 
 def test_joint_limits_are_respected(plan_and_robot):
@@ -95,8 +98,7 @@ def test_joint_limits_are_respected(plan_and_robot):
     plan, robot = plan_and_robot
     pose, lam, theta = home(robot)
     tight = Robot(dataclasses.replace(robot.config, revolute_limits=(-0.5, 0.5)))
-    res = build_trajectory(tight, plan.trajectory_points, plan.lambdas, start_pose=pose, start_lambdas=lam,
-                           start_theta=theta, cartesian_speed=0.1, reconfiguration_speed=0.05, min_dexterity=0.0)
+    res = build_trajectory(tight, plan, RobotState.at_rest(robot), MotionSettings(), min_dexterity=0.0)
     assert not res.success and "would leave its limits [-0.5000, 0.5000]" in res.message
     ok = from_home(plan, robot, min_dexterity=0.0).trajectory
     lower, upper = robot.config.joint_limits()

@@ -158,6 +158,8 @@ class RedundancyPlanner:
         self.robot = robot
         self.map = radius_map
         self.settings = settings
+        # The one decision for compiled kernels or the numpy reference, passed to every kernel user.
+        self.compiled = jit.use_compiled(settings.compiled)
         usable = (coverer is not None and coverer.map is radius_map
                   and coverer.phi_tolerance == settings.phi_tolerance)
         kind = OrientationCoverer if isinstance(radius_map, OrientationMap) else PathCoverer
@@ -308,7 +310,7 @@ class RedundancyPlanner:
         stops = {"swarm_size": s.swarm_size, "max_evaluations": s.max_evaluations, "time_budget": budget,
                  "stagnation": s.stagnation, "stagnation_tol": s.stagnation_tol,
                  "target": None if s.target is None else -s.target, "rng": np.random.default_rng(s.seed)}
-        if jit.use_compiled(s.compiled):
+        if self.compiled:
             result = spso_compiled.optimize_path(self.robot, points, early=variant.early_termination, side=side,
                                                  **stops)
         else:

@@ -17,6 +17,8 @@ import numpy as np
 from scipy.interpolate import CubicHermiteSpline, make_interp_spline
 
 from ..kinematics.robot import Robot
+from .reconfiguration import Reconfiguration, search
+from .settings import MotionSettings
 
 _MIN_SEGMENT_S = 0.1          # shortest reconfiguration, s
 
@@ -102,10 +104,11 @@ class JointTrajectory:
 
 @dataclass(frozen=True)
 class TrajectoryResult:
-    """A trajectory, or why there is none."""
+    """A trajectory, or why there is none, and the reconfiguration it begins with (None if not searched)."""
 
     trajectory: JointTrajectory | None
     message: str
+    reconfiguration: Reconfiguration | None = None
 
     @property
     def success(self) -> bool:
@@ -140,61 +143,44 @@ def _velocities(times: np.ndarray, positions: np.ndarray) -> np.ndarray:
     return v
 
 
-def reconfiguration(robot: Robot, start_pose, start_lambdas, goal_pose, goal_lambdas, *, spacing: float,
-                    min_dexterity: float, time_budget: float = 0.05, rng=None) -> tuple[np.ndarray, np.ndarray, str]:
-    """Sampled (poses (n, 3), λ (n, 3)) from the current state to the path start, or a reason.
-
-    The straight lines first (together, actuators first, platform first), then a search within
-    ``time_budget`` s (see :func:`~prrr_planner.core.execution.reconfiguration.search`; ``rng`` seeds it); steps
-    ≤ ``spacing`` in (x, y, L·φ) and in λ. Returns the samples and how they were found, or empty
-    arrays and the reason if no safe motion (reachable, same side of the type-two singularities,
-    dexterity ≥ ``min_dexterity``) was found.
-    """
-    from .reconfiguration import search
-    r = search(robot, start_pose, start_lambdas, goal_pose, goal_lambdas, spacing=spacing,
-               min_dexterity=min_dexterity, time_budget=time_budget, rng=rng)
-    return r.poses, r.lambdas, r.message
-
-
-def build_trajectory(robot: Robot, path_poses: np.ndarray, lambdas: np.ndarray, *, start_pose, start_lambdas,
-                     start_theta, cartesian_speed: float, reconfiguration_speed: float, min_dexterity: float,
-                     spacing: float = 0.005, start_velocities=None, reconfiguration_budget: float = 0.05,
-                     rng=None) -> TrajectoryResult:
-    """Reconfiguration + path, all six joints, for the resampled path (M, 3) and the planned λ (3,).
+def build_trajectory(robot: Robot, plan, start, settings: MotionSettings, *, min_dexterity: float,
+                     spacing: float = 0.005, compiled: bool | None = None) -> TrajectoryResult:
+    """Reconfiguration + path, all six joints, for a plan from the robot's state at the start.
 
     Parameters
     ----------
-    path_poses : (M, 3) the plan's trajectory points.      lambdas : (3,) planned λ, m.
-    start_pose, start_lambdas, start_theta : the robot's current state, (3,) each.
-    cartesian_speed : platform speed along the path, m/s (rotation counted as L·φ̇).
-    reconfiguration_speed : largest actuator speed while reconfiguring, m/s.
+    robot : the robot.
+    plan : the plan (:class:`~prrr_planner.core.planner.Plan`): ``trajectory_points`` (M, 3) and the
+        planned ``lambdas`` (3,), m.
+    start : where the robot is when the trajectory begins (:class:`~prrr_planner.core.motion.RobotState`:
+        ``pose`` (3,), ``joints`` (6,), ``velocities`` (6,)). The trajectory starts with its velocities,
+        so the take-over of a moving robot is smooth; the interpolation is checked afterwards
+        (see :mod:`~prrr_planner.core.execution.motion_check`).
+    settings : speeds, and the budget and seed of the reconfiguration search.
     min_dexterity : lowest dexterity the reconfiguration may pass.
     spacing : largest step between reconfiguration samples, m.
-    start_velocities : (6,) joint velocities of the running motion at the start (a robot that moves),
-        m/s and rad/s; None or zeros for a robot at rest. The trajectory starts with them, so the
-        take-over is smooth; the interpolation is checked afterwards (see motion_check).
-    reconfiguration_budget : wall-clock budget of the reconfiguration search, s (see :func:`reconfiguration`).
-    rng : seed or numpy Generator of the reconfiguration search.
+    compiled : check the reconfiguration's edges with the compiled kernel (None: when numba is available).
     """
-    if not (cartesian_speed > 0 and reconfiguration_speed > 0):
-        return TrajectoryResult(None, "speeds must be > 0 m/s")
-    path_poses = np.asarray(path_poses, float)
-    lam = np.asarray(lambdas, float)
-    r_poses, r_lams, how = reconfiguration(robot, start_pose, start_lambdas, path_poses[0], lam,
-                                           spacing=spacing, min_dexterity=min_dexterity,
-                                           time_budget=reconfiguration_budget, rng=rng)
+    path_poses = np.asarray(plan.trajectory_points, float)
+    lam = np.asarray(plan.lambdas, float)
+    start_lambdas, start_theta = start.joints[:3], start.joints[3:]
+    reconf = search(robot, start.pose, start_lambdas, path_poses[0], lam, spacing=spacing,
+                    min_dexterity=min_dexterity, time_budget=settings.reconfiguration_budget, rng=settings.seed,
+                    **({} if compiled is None else {"compiled": compiled}))
+    r_poses, r_lams, how = reconf.poses, reconf.lambdas, reconf.message
     if len(r_poses) == 0:
-        return TrajectoryResult(None, how)
+        return TrajectoryResult(None, how, reconf)
     poses = np.vstack([r_poses, path_poses[1:]])
     lams = np.vstack([r_lams, np.broadcast_to(lam, (len(path_poses) - 1, 3))])
     state = robot.state(poses, lams)
     theta, ok = robot.ik_from_state(state)
     if not ok.all():
         i = int(np.argmax(~ok))
-        return TrajectoryResult(None, f"waypoint {i} at ({poses[i, 0]:.3f}, {poses[i, 1]:.3f}) m is unreachable")
+        return TrajectoryResult(None, f"waypoint {i} at ({poses[i, 0]:.3f}, {poses[i, 1]:.3f}) m is unreachable",
+                                reconf)
     theta = _unwrap_from(theta, np.asarray(start_theta, float))
     L = robot.config.characteristic_length
-    times = _timing(poses, lams, cartesian_speed, reconfiguration_speed, L)
+    times = _timing(poses, lams, settings.cartesian_speed, settings.reconfiguration_speed, L)
     # The reconfiguration takes at least _MIN_SEGMENT_S, so a tiny correction is not a jerk.
     k = len(r_poses) - 1
     reconfigure_s = times[k]
@@ -205,24 +191,23 @@ def build_trajectory(robot: Robot, path_poses: np.ndarray, lambdas: np.ndarray, 
     times, poses, lams, theta = times[keep], poses[keep], lams[keep], theta[keep]
     positions = np.hstack([lams, theta])
     # The first waypoint is the robot's own state, exactly (the controller compares them).
-    start_joints = np.r_[np.asarray(start_lambdas, float), np.asarray(start_theta, float)]
+    start_joints = np.asarray(start.joints, float)
     off = np.abs(positions[0] - start_joints).max()
     if off > 1e-6:
         return TrajectoryResult(None, f"the start pose does not match the start joints (off by {off:.3g}); "
-                                      "the robot state is inconsistent")
+                                      "the robot state is inconsistent", reconf)
     positions[0] = start_joints
     lower, upper = robot.config.joint_limits()
     outside = (positions < lower) | (positions > upper)
     if outside.any():
         i, j = np.argwhere(outside)[0]
         return TrajectoryResult(None, f"waypoint {i}: {robot.config.joint_names[j]} = {positions[i, j]:.4f} would "
-                                      f"leave its limits [{lower[j]:.4f}, {upper[j]:.4f}]")
+                                      f"leave its limits [{lower[j]:.4f}, {upper[j]:.4f}]", reconf)
     n_reconf = int(keep[: k + 1].sum())
     velocities = np.vstack([_velocities(times[:n_reconf], positions[:n_reconf]),
                             _velocities(times[n_reconf - 1:], positions[n_reconf - 1:])[1:]])
-    if start_velocities is not None:
-        velocities[0] = np.asarray(start_velocities, dtype=np.float64)
+    velocities[0] = np.asarray(start.velocities, dtype=np.float64)
     dex = robot.dexterity_from_state(state)[keep]
     # The actuators lock at q_r before the path starts: the robot is at rest at the junction.
     return TrajectoryResult(JointTrajectory(times, positions, velocities, poses, n_reconf, float(dex.min())),
-                            f"reconfiguration ({how}) then the path")
+                            f"reconfiguration ({how}) then the path", reconf)
