@@ -42,8 +42,7 @@ class PlannerSettings:
     time_budget : wall-clock budget of the optimizer, s (online default 50 ms); None for none.
     stagnation : stop after this many iterations without the best F improving by > stagnation_tol
         (defaults 8 and 0.01 = ε/5 of the shipped maps: a smaller gain is below what the map's ε
-        guarantee resolves. On 25 held-out circles x 2 seeds per r, 0.01 instead of 0.001 cut the
-        planning time by 7-24 % (r = 3: 15.9 -> 12.1 ms) at the same share within ε of F*_X).
+        guarantee resolves; the measurement behind the default is in docs/benchmark.md).
     target : stop once F reaches this value (benchmarks use the known best); None for none.
     seed : seed of the optimizer's numpy Generator; the same seed gives the same plan.
     phi_tolerance : trajectory points turned more than this from the map's φ₀ are optimization points.
