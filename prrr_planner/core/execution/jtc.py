@@ -1,0 +1,403 @@
+"""A model of Jazzy's joint_trajectory_controller (ros2_controllers jazzy, 4.42), behaviour for behaviour.
+
+What it models, from ``joint_trajectory_controller.cpp``:
+
+- ``validate_trajectory_msg``'s rules, refusing with the line JTC logs (:func:`validate`);
+- the topic interface: a valid message replaces the running trajectory at the next update after its
+  receipt, whatever its stamp ("always replace old msg with new one for now");
+- the first update that samples a trajectory fixes the point before it: the state read at that update
+  (measured positions, measured velocities only with a velocity state interface, else zeros), or the last
+  command with ``interpolate_from_desired_state``; until point 0's time the controller runs the spline
+  from that point to point 0 (:class:`~.spline.Trajectory`);
+- the command written is the trajectory sampled one update period ahead (``traj_time_ + update_period_``);
+- the tolerances: a path (``constraints.<joint>.trajectory``) violation, or a goal (``goal``,
+  ``stopped_velocity_tolerance``) not met ``goal_time`` after the last point, and ``cmd_timeout``,
+  replace the trajectory by a hold of the position read in that update.
+
+Not modelled: action goals (their per-goal tolerances and results), speed scaling, joint wraparound,
+``decelerate_on_cancel``, the PID of velocity-only or effort command interfaces, and
+``allow_integration_in_goal_trajectories`` (validated, but the controller refuses the parameter).
+Everything steps on an explicit clock: integer nanoseconds passed in, no wall time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .spline import Trajectory, TrajectoryPoint, TrajectorySample
+
+FLOAT_EPSILON = float(np.finfo(np.float32).eps)     # std::numeric_limits<float>::epsilon()
+
+
+@dataclass(frozen=True, eq=False)
+class JointTrajectory:
+    """A ``trajectory_msgs/JointTrajectory``: joint names, ``header.stamp`` (ns; 0 = "now") and points."""
+
+    joint_names: tuple[str, ...]
+    stamp_ns: int
+    points: tuple[TrajectoryPoint, ...]
+
+    def __post_init__(self):
+        object.__setattr__(self, "joint_names", tuple(self.joint_names))
+        object.__setattr__(self, "stamp_ns", int(self.stamp_ns))
+        object.__setattr__(self, "points", tuple(self.points))
+
+
+@dataclass(frozen=True)
+class JointConstraints:
+    """``constraints.<joint>``: path and goal position tolerances (0 = not enforced)."""
+
+    trajectory: float = 0.0
+    goal: float = 0.0
+
+
+@dataclass(frozen=True)
+class Constraints:
+    """``constraints``: JTC's defaults; ``joints`` maps a joint name to its :class:`JointConstraints`."""
+
+    stopped_velocity_tolerance: float = 0.01
+    goal_time: float = 0.0
+    joints: dict = field(default_factory=dict)
+
+    def of(self, joint: str) -> JointConstraints:
+        return self.joints.get(joint, JointConstraints())
+
+
+@dataclass(frozen=True)
+class JtcParams:
+    """The parameters of joint_trajectory_controller_parameters.yaml that the model reads (JTC's names).
+
+    ``update_rate`` is the controller's (or the controller manager's) rate, Hz.
+    """
+
+    joints: tuple[str, ...]
+    command_interfaces: tuple[str, ...] = ("position",)
+    state_interfaces: tuple[str, ...] = ("position", "velocity")
+    update_rate: int = 100
+    allow_partial_joints_goal: bool = False
+    open_loop_control: bool = False
+    interpolate_from_desired_state: bool = False
+    allow_integration_in_goal_trajectories: bool = False
+    set_last_command_interface_value_as_state_on_activation: bool = True
+    interpolation_method: str = "splines"
+    allow_nonzero_velocity_at_trajectory_end: bool = False
+    cmd_timeout: float = 0.0
+    constraints: Constraints = field(default_factory=Constraints)
+
+
+@dataclass(frozen=True)
+class Validation:
+    """Whether JTC takes a message; ``reason`` is the line it logs when it refuses ('' when it takes it)."""
+
+    ok: bool
+    reason: str = ""
+
+
+def _mismatch(n: int, values: np.ndarray, name: str, i: int, allow_empty: bool) -> str:
+    if (allow_empty and values.size == 0) or values.size == n:
+        return ""
+    return f"Mismatch between joint_names size ({n}) and {name} ({values.size}) at point #{i}."
+
+
+def _point_fields(msg: JointTrajectory, i: int, params: JtcParams) -> str:
+    p, n = msg.points[i], len(msg.joint_names)
+    if params.allow_integration_in_goal_trajectories:
+        if p.positions.size == 0 and p.velocities.size == 0 and p.accelerations.size == 0:
+            return "The given trajectory has no position, velocity, or acceleration points."
+        # JTC evaluates all three (and logs each mismatch); the first is the one reported here.
+        errors = [_mismatch(n, v, name, i, True) for v, name in
+                  ((p.positions, "positions"), (p.velocities, "velocities"), (p.accelerations, "accelerations"))]
+        return next((e for e in errors if e), "")
+    for values, name, allow_empty in ((p.positions, "positions", False), (p.velocities, "velocities", True),
+                                      (p.accelerations, "accelerations", True)):
+        reason = _mismatch(n, values, name, i, allow_empty)
+        if reason:
+            return reason
+    return ""
+
+
+def validate(msg: JointTrajectory, params: JtcParams, now_ns: int) -> Validation:
+    """JTC's ``validate_trajectory_msg`` against the controller's clock ``now_ns``.
+
+    Refused: a joint count other than the controller's (unless partial goals are allowed), no names, no
+    points, an unknown name, a nonzero last velocity (> float epsilon, unless allowed), a nonzero stamp
+    whose last point lies before ``now_ns``, times not strictly increasing, field sizes other than the
+    names', effort fields without an effort command interface. Accepted: NaN or out-of-limit positions,
+    duplicate names (of the right count), velocities or accelerations on some points only, a stamp in
+    the past whose end has not passed, a NaN last velocity, a negative first time_from_start.
+    """
+    names, points = msg.joint_names, msg.points
+    if not params.allow_partial_joints_goal and len(names) != len(params.joints):
+        return Validation(False, "Joints on incoming trajectory don't match the controller joints.")
+    if not names:
+        return Validation(False, "Empty joint names on incoming trajectory.")
+    if not points:
+        return Validation(False, "Empty trajectory received.")
+    for name in names:
+        if name not in params.joints:
+            return Validation(False, f"Incoming joint {name} doesn't match the controller's joints.")
+    if not params.allow_nonzero_velocity_at_trajectory_end:
+        for i, v in enumerate(points[-1].velocities):
+            if abs(v) > FLOAT_EPSILON:
+                if i >= len(names):   # joint_names.at(i) throws in the callback
+                    return Validation(False, "std::out_of_range from joint_names.at(): more velocities than names")
+                return Validation(False, f"Velocity of last trajectory point of joint {names[i]} is not zero: {v:.15f}")
+    if msg.stamp_ns != 0:
+        end_ns = msg.stamp_ns + points[-1].time_from_start_ns
+        if end_ns < now_ns:
+            return Validation(False, f"Received trajectory with non-zero start time ({msg.stamp_ns / 1e9:f}) "
+                                     f"that ends in the past ({end_ns / 1e9:f})")
+    previous_ns = 0
+    for i, p in enumerate(points):
+        if i > 0 and p.time_from_start_ns <= previous_ns:
+            return Validation(False, f"Time between points {i - 1} and {i} is not strictly increasing, it is "
+                                     f"{previous_ns / 1e9:f} and {p.time_from_start_ns / 1e9:f} respectively")
+        previous_ns = p.time_from_start_ns
+        reason = _point_fields(msg, i, params)
+        if reason:
+            return Validation(False, reason)
+        if "effort" not in params.command_interfaces and p.effort.size > 0:
+            return Validation(False, "Trajectories with effort fields are only supported for controllers using "
+                                     "the 'effort' command interface.")
+    return Validation(True)
+
+
+@dataclass(frozen=True, eq=False)
+class Command:
+    """The command interfaces' values after an update: (n,) per interface JTC claims, else None.
+
+    ``written`` is False when this update wrote nothing (a tolerance violation): the interfaces keep the
+    values of the update before, as in ros2_control.
+    """
+
+    positions: np.ndarray | None
+    velocities: np.ndarray | None
+    accelerations: np.ndarray | None
+    written: bool
+
+
+@dataclass(frozen=True)
+class LogLine:
+    """A line JTC logs during an update: time (ns), level ('ERROR', 'WARN'), text."""
+
+    time_ns: int
+    level: str
+    text: str
+
+
+class JointTrajectoryController:
+    """Jazzy's JTC on a topic: :meth:`activate`, then :meth:`receive` messages and :meth:`update` cycles.
+
+    The controller manager's loop is read -> update -> write: pass :meth:`update` the state read from the
+    hardware at ``now_ns`` (an object with ``positions`` and, per state interface, ``velocities`` and
+    ``accelerations``) and write the returned :class:`Command` to it. The attributes ``state_desired``,
+    ``state_current`` and ``state_error`` are JTC's (what ``~/controller_state`` publishes); ``log`` holds
+    what it logged; ``holding`` is ``rt_is_holding_``.
+    """
+
+    def __init__(self, params: JtcParams):
+        if "position" not in params.command_interfaces or "effort" in params.command_interfaces:
+            raise ValueError("only position[/velocity/acceleration] command interfaces are modelled (no PID)")
+        if params.state_interfaces[:1] != ("position",) or params.interpolation_method not in ("splines", "none"):
+            raise ValueError("state_interfaces must start with 'position'; interpolation_method 'splines' or 'none'")
+        if params.allow_integration_in_goal_trajectories:
+            raise ValueError("allow_integration_in_goal_trajectories is not modelled")
+        self.params = params
+        self.dof = len(params.joints)
+        self.update_period_ns = int(1.0e9 / float(params.update_rate))
+        self.has_velocity_state = "velocity" in params.state_interfaces
+        self.has_acceleration_state = self.has_velocity_state and "acceleration" in params.state_interfaces
+        self.has_velocity_command = "velocity" in params.command_interfaces
+        self.has_acceleration_command = "acceleration" in params.command_interfaces
+        c = params.constraints
+        self.path_tolerance = np.array([c.of(j).trajectory for j in params.joints])
+        self.goal_tolerance = np.array([c.of(j).goal for j in params.joints])
+        self.goal_time_tolerance = c.goal_time
+        self.log: list[LogLine] = []
+        self._remap_buffer = np.zeros(self.dof)    # sort_to_local_joint_order's static output vector
+
+    # -- lifecycle and topic ---------------------------------------------------------------------------------
+
+    def activate(self, now_ns: int, state, command: Command | None = None) -> None:
+        """``on_activate``: read the state (and finite command interfaces), hold the position read."""
+        self.state_current = self._read(state)
+        self.last_commanded_state = self.state_current
+        if command is not None and self.params.set_last_command_interface_value_as_state_on_activation:
+            p = command.positions
+            if p is not None and np.all(np.isfinite(p)):
+                self.state_current = self.state_current.replace(positions=p)
+                self.last_commanded_state = self.last_commanded_state.replace(positions=p)
+        self.last_commanded_time_ns = 0
+        self.state_desired = self.state_current
+        self.state_error = self._zero_error()
+        self.command = Command(self.state_current.positions.copy(),
+                               np.zeros(self.dof) if self.has_velocity_command else None,
+                               np.zeros(self.dof) if self.has_acceleration_command else None, False)
+        self.trajectory: Trajectory | None = None
+        self._source = None                           # the message the running trajectory came from
+        self._latest = self._hold_message()           # new_trajectory_msg_
+        self.holding = True
+        self.traj_time_ns = now_ns
+        self._last_update_ns = now_ns
+        self.cmd_timeout = 0.0
+        if self.params.cmd_timeout > 0.0:
+            if self.params.cmd_timeout > self.goal_time_tolerance:
+                self.cmd_timeout = self.params.cmd_timeout
+            else:
+                self.log.append(LogLine(now_ns, "WARN", "Command timeout must be higher than goal_time tolerance "
+                                        f"({self.params.cmd_timeout:f} vs. {self.goal_time_tolerance:f})"))
+
+    def receive(self, msg: JointTrajectory, now_ns: int) -> Validation:
+        """``topic_callback``: validate against ``now_ns``; a valid message replaces at the next update."""
+        result = validate(msg, self.params, now_ns)
+        if result.ok:
+            self._latest = msg
+            self.holding = False
+        else:
+            self.log.append(LogLine(now_ns, "ERROR", result.reason))
+        return result
+
+    # -- one controller cycle --------------------------------------------------------------------------------
+
+    def update(self, now_ns: int, state) -> Command:
+        """One ``update(time, period)``: returns the command interfaces' values after it."""
+        period_ns = now_ns - self._last_update_ns
+        self._last_update_ns = now_ns
+        if self._latest is not self._source:
+            self._source = self._latest
+            local = self._sort_to_local_joint_order(self._fill_partial_goal(self._latest))
+            self.trajectory = Trajectory(local.points, local.stamp_ns)
+        self.state_current = self._read(state)
+        traj, method = self.trajectory, self.params.interpolation_method
+        first_sample = not traj.sampled_already
+        if first_sample:
+            if self.params.interpolate_from_desired_state or self.params.open_loop_control:
+                if abs(self.last_commanded_time_ns / 1e9) < FLOAT_EPSILON:
+                    self.last_commanded_time_ns = now_ns
+                traj.set_point_before(self.last_commanded_time_ns, self.last_commanded_state)
+            else:
+                traj.set_point_before(now_ns, self.state_current)
+            self.traj_time_ns = now_ns
+        else:
+            self.traj_time_ns += period_ns
+        desired = traj.sample(self.traj_time_ns, method)
+        if desired.valid:
+            self.state_desired = desired.point
+        ahead = traj.sample(self.traj_time_ns + self.update_period_ns, method, False)
+        if not ahead.valid:
+            return self._unchanged()
+        violated, within_goal_time = self._check(now_ns, ahead, first_sample)
+        if violated or not within_goal_time:
+            return self._unchanged()
+        self.command = self._write(ahead.point)
+        self.last_commanded_state = ahead.point
+        self.last_commanded_time_ns = now_ns
+        return self.command
+
+    def _check(self, now_ns: int, ahead: TrajectorySample, first_sample: bool) -> tuple[bool, bool]:
+        """Timeout and tolerances of this cycle; requests the hold JTC requests. (violated, within goal time)."""
+        traj = self.trajectory
+        before_last_point = ahead.end_index != len(traj.points)
+        segment_ns = traj.start_ns + traj.points[ahead.start_index].time_from_start_ns
+        time_difference = self.traj_time_ns / 1e9 - segment_ns / 1e9
+        if not before_last_point and not self.holding and 0.0 < self.cmd_timeout < time_difference:
+            self.log.append(LogLine(now_ns, "WARN", "Aborted due to command timeout"))
+            self._latest = self._hold_message()
+        self.state_error = self._error(self.state_current, self.state_desired)
+        pos_err = np.abs(self.state_error.positions)
+        vel = self.state_error.velocities
+        vel_err = np.abs(vel) if vel.size else np.zeros(self.dof)
+        violated, within_goal_time = False, True
+        if (before_last_point or first_sample) and not self.holding:
+            violated = bool(np.any((self.path_tolerance > 0.0) & (pos_err > self.path_tolerance)))
+        if not before_last_point and not self.holding:
+            stopped = self.params.constraints.stopped_velocity_tolerance
+            outside = np.any((self.goal_tolerance > 0.0) & (pos_err > self.goal_tolerance)) or (
+                stopped > 0.0 and np.any(vel_err > stopped))
+            if outside and self.goal_time_tolerance != 0.0 and time_difference > self.goal_time_tolerance:
+                within_goal_time = False
+        if violated:
+            self.log.append(LogLine(now_ns, "ERROR", "Holding position due to state tolerance violation"))
+            self._latest = self._hold_message()
+        elif not before_last_point and not within_goal_time:
+            self.log.append(LogLine(now_ns, "ERROR", "Exceeded goal_time_tolerance: holding position..."))
+            self._latest = self._hold_message()
+        return violated, within_goal_time
+
+    # -- JTC's helpers ---------------------------------------------------------------------------------------
+
+    def _read(self, state) -> TrajectoryPoint:
+        """``read_state_from_state_interfaces``: velocities only with a velocity state interface."""
+        vel = np.asarray(state.velocities, float) if self.has_velocity_state else None
+        acc = np.asarray(state.accelerations, float) if self.has_acceleration_state else None
+        return TrajectoryPoint(0, np.asarray(state.positions, float), vel, acc)
+
+    def _zero_error(self) -> TrajectoryPoint:
+        z = np.zeros(self.dof)
+        return TrajectoryPoint(0, z, z if self.has_velocity_state else None, z if self.has_acceleration_state else None)
+
+    def _error(self, current: TrajectoryPoint, desired: TrajectoryPoint) -> TrajectoryPoint:
+        """``compute_error_for_joint``: velocity error only with a velocity command (position-only: stays 0)."""
+        err = self.state_error
+        vel, acc = err.velocities, err.accelerations
+        if self.has_velocity_state and self.has_velocity_command:
+            vel = desired.velocities - current.velocities
+        if self.has_acceleration_state and self.has_acceleration_command:
+            acc = desired.accelerations - current.accelerations
+        return TrajectoryPoint(0, desired.positions - current.positions, vel, acc)
+
+    def _hold_message(self) -> JointTrajectory:
+        """``set_hold_position``: one point at the position read in this update, stamp 0 (start now)."""
+        self.holding = True
+        zeros = np.zeros(self.dof)
+        vel = zeros if self.has_velocity_command or self.has_acceleration_command else None
+        acc = zeros if self.has_acceleration_command else None
+        point = TrajectoryPoint(0, self.state_current.positions.copy(), vel, acc)
+        return JointTrajectory(self.params.joints, 0, (point,))
+
+    def _write(self, point: TrajectoryPoint) -> Command:
+        return Command(point.positions.copy(),
+                       point.velocities.copy() if self.has_velocity_command else None,
+                       point.accelerations.copy() if self.has_acceleration_command else None, True)
+
+    def _unchanged(self) -> Command:
+        c = self.command
+        return Command(c.positions, c.velocities, c.accelerations, False)
+
+    def _fill_partial_goal(self, msg: JointTrajectory) -> JointTrajectory:
+        """Joints missing from a partial goal hold their last position command, at zero velocity."""
+        if len(msg.joint_names) == self.dof:
+            return msg
+        missing = [j for j in self.params.joints if j not in msg.joint_names]
+        index = [self.params.joints.index(j) for j in missing]
+        held = self.command.positions[index]
+
+        def extend(p: TrajectoryPoint) -> TrajectoryPoint:
+            grow = {f: np.concatenate([getattr(p, f), np.zeros(len(missing))])
+                    for f in ("velocities", "accelerations", "effort") if getattr(p, f).size}
+            if p.positions.size:
+                grow["positions"] = np.concatenate([p.positions, held])
+            return p.replace(**grow)
+
+        return JointTrajectory(msg.joint_names + tuple(missing), msg.stamp_ns, tuple(extend(p) for p in msg.points))
+
+    def _sort_to_local_joint_order(self, msg: JointTrajectory) -> JointTrajectory:
+        """Reorder every field to the controller's joints through JTC's one static buffer.
+
+        With duplicate names a joint is never written and keeps what the buffer held from the previous
+        remap (JTC's ``static std::vector<double> output``).
+        """
+        mapping = [self.params.joints.index(j) for j in msg.joint_names]
+
+        def remap(values: np.ndarray) -> np.ndarray:
+            if values.size == 0 or values.size != len(mapping):
+                return values
+            for i, m in enumerate(mapping):
+                self._remap_buffer[m] = values[i]
+            return self._remap_buffer.copy()
+
+        points = tuple(p.replace(**{f: remap(getattr(p, f)) for f in ("positions", "velocities", "accelerations",
+                                                                        "effort")}) for p in msg.points)
+        return JointTrajectory(self.params.joints, msg.stamp_ns, points)
