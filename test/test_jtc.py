@@ -288,3 +288,15 @@ def test_stopped_velocity_tolerance_needs_a_velocity_command_interface():
         for k in range(1, 12):
             c.update(T0 + k * 10 * MS, moving)
         assert c.holding is holds
+
+
+def test_positions_and_accelerations_without_velocities_command_zero():
+    """trajectory.cpp: accelerations on both ends but no velocities runs no spline branch: positions 0.
+
+    JTC accepts such a message; the bridge to it (and every segment of it) commands position 0.
+    """
+    c, state = activated(params())
+    m = msg([TrajectoryPoint(500 * MS, INITIAL + 0.1, [], [0.0] * 3), TrajectoryPoint(S, INITIAL + 0.2, [], [0.0] * 3)])
+    assert c.receive(m, T0).ok
+    cmd = c.update(T0 + 10 * MS, state)
+    np.testing.assert_array_equal(cmd.positions, np.zeros(3))
