@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 from conftest import ROBOT_YAML, ROOT
 
-import prrr_planner.core.maps.path_cover as path_cover
 from prrr_planner.core import jit
 from prrr_planner.core.planner import RedundancyPlanner
 from prrr_planner.tools.paths import circle, figure_eight
@@ -51,7 +50,7 @@ def assert_same(got, expected):
 def test_compiled_cover_equals_the_numpy_cover_on_random_paths(planner):
     rng = np.random.default_rng(20240610 + planner.robot.redundancy)
     coverer = planner.coverer
-    assert coverer._compiled
+    assert coverer.compiled
     mixed = 0
     for _ in range(60):
         X = random_path(planner, rng)
@@ -62,11 +61,10 @@ def test_compiled_cover_equals_the_numpy_cover_on_random_paths(planner):
     assert mixed >= 3                         # paths partly off the domain or turned were among them
 
 
-def test_compiled_cover_equals_the_sparse_numpy_cover(planner, monkeypatch):
+def test_compiled_cover_equals_the_numpy_cover_on_long_paths(planner):
     rng = np.random.default_rng(7)
-    paths = [random_path(planner, rng) for _ in range(8)]
-    monkeypatch.setattr(path_cover, "DENSE_LIMIT", 0)           # the reference takes its sparse greedy
-    for X in paths:
+    for _ in range(4):
+        X = np.vstack([random_path(planner, rng) for _ in range(6)])    # hundreds to thousands of points
         assert_same(planner.coverer.cover(X), planner.coverer.cover_numpy(X))
 
 

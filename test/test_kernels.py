@@ -18,10 +18,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from greedy_reference import greedy_cover_plain
 
 from prrr_planner.core import jit
 from prrr_planner.core.maps import cover
-from prrr_planner.core.maps.cover import greedy_cover, greedy_cover_plain
+from prrr_planner.core.maps.cover import greedy_cover
 from prrr_planner.core.maps.map_file import load_map
 from prrr_planner.core.optimize import fitness_compiled, spso, spso_compiled
 from prrr_planner.core.optimize.fitness import PathObjective
@@ -291,7 +292,7 @@ def test_compiled_greedy_cover_equals_numpy_and_plain(rng):
 
 def test_warm_up_compiles_the_signatures_real_plans_use(planners):
     RedundancyPlanner.warm_up()
-    kernels = {"_spso_kernel": spso_compiled._spso_kernel, "_greedy_dense_kernel": cover._greedy_dense_kernel}
+    kernels = {"_spso_kernel": spso_compiled._spso_kernel, "greedy_kernel": cover.greedy_kernel}
     before = {k: len(f.signatures) for k, f in kernels.items()}
     assert all(n >= 1 for n in before.values())
     for variant in VARIANTS:

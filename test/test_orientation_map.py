@@ -8,9 +8,9 @@ import json
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from greedy_reference import greedy_cover_plain
 
 from prrr_planner.core.kinematics.robot import Robot
-from prrr_planner.core.maps.cover import greedy_cover_plain
 from prrr_planner.core.maps.grid import grid_axis, rings
 from prrr_planner.core.maps.map_file import (
     MapFileError,
@@ -21,7 +21,6 @@ from prrr_planner.core.maps.map_file import (
     save_map,
     save_orientation_map,
 )
-from prrr_planner.core.maps.orientation_cover import OrientationCoverer
 from prrr_planner.core.maps.orientation_map import (
     OrientationMapSettings,
     ball_incidence,
@@ -29,6 +28,7 @@ from prrr_planner.core.maps.orientation_map import (
     build_orientation_map,
     phi_axis,
 )
+from prrr_planner.core.maps.path_cover import PathCoverer
 from prrr_planner.core.maps.radius_map import (
     RadiusMapSettings,
     build_radius_map,
@@ -237,7 +237,7 @@ def test_cover_equals_brute_force_greedy(small, seed):
     c = rng.uniform(0.45, 0.75, 2)
     X = np.column_stack([c[0] + 0.12 * np.cos(t), c[1] + 0.12 * np.sin(t), 0.5 * np.sin(t + seed)])
     X[:3, 2] = [2.0, -2.0, 0.1 + 2 * np.pi]               # off the φ range twice, and a full turn more
-    got = OrientationCoverer(small).cover(X)
+    got = PathCoverer(small).cover(X)
     points, covered_by, eligible = brute_force_cover(small, X)
     n_map = int(got.from_map.sum())
     np.testing.assert_array_equal(got.optimization_points[:n_map], points)
@@ -251,20 +251,37 @@ def test_cover_equals_brute_force_greedy(small, seed):
     o = got.optimization_points[got.covered_by[~own]]
     dphi = np.angle(np.exp(1j * (X[~own, 2] - o[:, 2])))
     d = np.sqrt(((X[~own, :2] - o[:, :2]) ** 2).sum(axis=1) + (small.characteristic_length * dphi) ** 2)
-    rho = OrientationCoverer(small).radius_at(o)
+    rho = PathCoverer(small).radius_at(o)
     assert np.all(d <= rho + 1e-9) and n_map < own.size + n_map
 
 
-def test_planner_picks_the_orientation_coverer(robot, small):
+def test_planner_reports_the_map_radius_of_each_optimization_point(robot, small):
     planner = RedundancyPlanner(robot, small)
-    assert isinstance(planner.coverer, OrientationCoverer)
+    assert isinstance(planner.coverer, PathCoverer) and planner.coverer.map is small
     assert planner.with_settings(seed=2).coverer is planner.coverer
     t = np.linspace(0, 2 * np.pi, 60)
     path = np.column_stack([0.6 + 0.1 * np.cos(t), 0.5 + 0.1 * np.sin(t), 0.3 * np.sin(t)])
     plan = planner.plan(path)
     assert plan.success, plan.message
     assert len(plan.optimization_points) < len(plan.trajectory_points)
-    assert np.all(plan.optimization_radii[:1] >= 0)
+    cover = planner.coverer.cover(plan.trajectory_points)
+    np.testing.assert_array_equal(plan.optimization_points, cover.optimization_points)
+    m, O, rho = small, plan.optimization_points, plan.optimization_radii
+    # A map point's radius is the map's ρ at its grid point; a trajectory point taken as it is has none.
+    k = np.rint((O[:, 2] - m.phi[0]) / m.phi_step).astype(int)
+    i = np.rint((O[:, 0] - m.x[0]) / m.delta).astype(int)
+    j = np.rint((O[:, 1] - m.y[0]) / m.delta).astype(int)
+    mp = cover.from_map
+    assert mp.any() and np.all(rho[mp] > 0)
+    np.testing.assert_array_equal(rho[mp], m.radius[k[mp], i[mp], j[mp]])
+    np.testing.assert_array_equal(rho[~mp], 0.0)
+    # Every trajectory point covered by a map point lies within that radius in (x, y, L·φ).
+    X, owner = plan.trajectory_points, cover.covered_by
+    by_map = mp[owner]
+    o = O[owner[by_map]]
+    dphi = np.angle(np.exp(1j * (X[by_map, 2] - o[:, 2])))
+    d = np.sqrt(((X[by_map, :2] - o[:, :2]) ** 2).sum(axis=1) + (m.characteristic_length * dphi) ** 2)
+    assert np.all(d <= rho[owner[by_map]] + 1e-9)
 
 
 def _random_rotating_path(rng, m, n):
@@ -289,8 +306,7 @@ def test_compiled_cover_equals_numpy_cover(robot, small, source):
             m = load_orientation_map("config/maps/orientation_map_r3.npz", robot.with_redundancy(3))
         except MapFileError as exc:
             pytest.skip(str(exc))
-    coverer = OrientationCoverer(m)
-    assert coverer._compiled
+    coverer = PathCoverer(m, compiled=True)
     rng = np.random.default_rng(7)
     for n in (0, 1, 37, 201, 1500):
         X = _random_rotating_path(rng, m, n) if n else np.zeros((0, 3))

@@ -99,7 +99,7 @@ def test_path_cover_equals_a_brute_force_greedy_cover(planner, rng, r):
     Ties between equal gains go to the disc whose last covered trajectory point comes first, then to
     the lowest grid index, in both. r = 1 has the largest discs, so its stencil prefixes are longest.
     """
-    from prrr_planner.core.maps.cover import greedy_cover_plain
+    from greedy_reference import greedy_cover_plain
     if r != 3:
         planner = RedundancyPlanner.from_files(ROBOT_YAML, ROOT / "config" / "maps" / f"radius_map_r{r}.npz")
     m = planner.map
@@ -118,13 +118,10 @@ def test_path_cover_equals_a_brute_force_greedy_cover(planner, rng, r):
         assert not (~got.from_map).any()
 
 
-def test_long_paths_take_the_sparse_cover_with_the_same_result(planner, rng, monkeypatch):
-    import prrr_planner.core.maps.path_cover as path_cover
-    paths = random_paths(planner, rng, 4)
-    dense = [planner.coverer.cover(X) for X in paths]
-    monkeypatch.setattr(path_cover, "DENSE_LIMIT", 0)
-    for X, expected in zip(paths, dense):
-        got = planner.coverer.cover(X)
+def test_long_paths_cover_the_same_compiled_and_numpy(planner, rng):
+    for X in random_paths(planner, rng, 4):
+        X = np.vstack([X, X[::-1], X])            # a long path that passes the same ground three times
+        got, expected = planner.coverer.cover(X), planner.coverer.cover_numpy(X)
         np.testing.assert_array_equal(got.optimization_points, expected.optimization_points)
         np.testing.assert_array_equal(got.covered_by, expected.covered_by)
 

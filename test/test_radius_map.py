@@ -10,11 +10,12 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 from conftest import ROOT
+from greedy_reference import greedy_cover_plain
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from prrr_planner.core.kinematics.robot import Robot
-from prrr_planner.core.maps.cover import disc_incidence, greedy_cover, greedy_cover_plain
+from prrr_planner.core.maps.cover import disc_incidence, greedy_cover
 from prrr_planner.core.maps.grid import grid_axis, rings
 from prrr_planner.core.maps.map_file import MapFileError, load_map, save_map
 from prrr_planner.core.maps.radius_map import (
@@ -149,15 +150,15 @@ def test_lazy_greedy_equals_plain_greedy_on_random_sets(n_sets, n_elements, dens
     np.testing.assert_array_equal(lazy.covered_by, plain.covered_by)
     coverable = np.asarray(inc.sum(axis=0)).ravel() > 0
     assert np.all((lazy.covered_by >= 0) == coverable)
-    # The dense form (path covers), with and without a tie-break priority, makes the same choices.
+    # A dense incidence, with and without a tie-break priority, makes the same choices.
     dense = inc.toarray()
     np.testing.assert_array_equal(greedy_cover(dense).chosen, plain.chosen)
-    # With a tie-break priority, dense and sparse (long paths) make the plain greedy's choices, also
+    # With a tie-break priority, dense, sparse and the compiled twin make the plain greedy's choices, also
     # with priorities so large that gain x (max priority + 1) passes int32.
     for priority in (rng.integers(0, 3, n_sets), rng.integers(0, 2 ** 40, n_sets)):
         expected = greedy_cover_plain(inc, priority=priority)
-        for form in (dense, inc):
-            got = greedy_cover(form, priority=priority)
+        for form, compiled in ((dense, False), (inc, False), (inc, True)):
+            got = greedy_cover(form, priority=priority, compiled=compiled)
             np.testing.assert_array_equal(got.chosen, expected.chosen)
             np.testing.assert_array_equal(got.covered_by, expected.covered_by)
 

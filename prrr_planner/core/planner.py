@@ -19,7 +19,6 @@ import numpy as np
 from . import jit
 from .kinematics.robot import Robot
 from .maps.map_file import load_any_map
-from .maps.orientation_cover import OrientationCoverer
 from .maps.orientation_map import OrientationMap
 from .maps.path_cover import PathCoverer, resample_path
 from .maps.radius_map import RadiusMap
@@ -158,10 +157,10 @@ class RedundancyPlanner:
         self.robot = robot
         self.map = radius_map
         self.settings = settings
+        compiled = settings.compiled and jit.available()
         usable = (coverer is not None and coverer.map is radius_map
-                  and coverer.phi_tolerance == settings.phi_tolerance)
-        kind = OrientationCoverer if isinstance(radius_map, OrientationMap) else PathCoverer
-        self.coverer = coverer if usable else kind(radius_map, settings.phi_tolerance)
+                  and coverer.phi_tolerance == settings.phi_tolerance and coverer.compiled == compiled)
+        self.coverer = coverer if usable else PathCoverer(radius_map, settings.phi_tolerance, compiled=compiled)
 
     @classmethod
     def from_files(cls, robot_yaml, map_npz, **settings) -> RedundancyPlanner:
@@ -195,7 +194,7 @@ class RedundancyPlanner:
         t0 = time.perf_counter()
         spso_compiled.warm_up()
         kinematics_compiled.warm_up()
-        cover.greedy_cover_dense(np.eye(3, dtype=bool), None, 1)
+        cover.warm_up()
         motion_check.warm_up()
         return time.perf_counter() - t0
 

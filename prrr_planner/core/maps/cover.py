@@ -1,9 +1,12 @@
-"""Greedy set covers by discs: Alg. 2 (workspace cover) and the path cover of Sec. III-B.
+"""The greedy set cover of Alg. 2 (workspace cover) and of the path cover (Sec. III-B).
 
-Both are the same greedy set cover, always taking the disc that covers most still-uncovered
-elements. The lazy update is the paper's: after a choice only the discs that share a newly covered
-element are recounted (the paper's |o - o_max| ≤ ρ_o + ρ_omax test, made exact), and discs that
-cover nothing new are never picked again.
+Always take the disc (or ball) that covers most still-uncovered elements. The lazy update is the
+paper's: after a choice only the discs that share a newly covered element are recounted (the paper's
+|o - o_max| ≤ ρ_o + ρ_omax test, made exact), and discs that cover nothing new are never picked again.
+
+:func:`greedy_cover` is the numpy reference on a sparse incidence (a map build's incidence holds up to
+~10⁸ pairs, far beyond a dense matrix); :func:`greedy_kernel` is its compiled twin on the same
+compressed rows, called by :func:`greedy_cover` and by the compiled path cover.
 """
 
 from __future__ import annotations
@@ -15,7 +18,6 @@ import numpy as np
 import scipy.sparse as sp
 
 from .. import jit
-from ..jit import jit as compiled_function
 from .grid import rings
 
 
@@ -58,30 +60,28 @@ def disc_incidence(radius: np.ndarray, domain: np.ndarray, delta: float) -> sp.c
 
 
 def greedy_cover(incidence, *, progress: Callable[[int, int], None] | None = None,
-                 priority: np.ndarray | None = None, compiled: bool | None = None) -> Cover:
-    """Greedy set cover with the lazy gain update; ties go to the lowest set index.
+                 priority: np.ndarray | None = None, compiled: bool = False) -> Cover:
+    """Greedy set cover with the lazy gain update; ties go to the highest priority, then the lowest set index.
 
     Parameters
     ----------
-    incidence : (n_sets, n_elements) bool, row j = the elements set j covers; a sparse matrix
-        (workspace covers, long paths) or a dense ndarray (short path covers, where it is faster).
-    progress : called as ``progress(covered, coverable)`` after each choice.
+    incidence : (n_sets, n_elements) bool, row j = the elements set j covers; a scipy sparse matrix or
+        anything ``scipy.sparse.csr_matrix`` accepts (a dense array).
+    progress : called as ``progress(covered, coverable)`` after each choice (numpy reference only).
     priority : (n_sets,) non-negative ints: among sets of equal gain take the highest priority,
         then the lowest index.
-    compiled : for a dense incidence, run the compiled greedy (core/kernels.py; the same cover, all
-        integers); None: when numba is available. (Neither dense greedy calls ``progress``.)
+    compiled : run :func:`greedy_kernel` (the same cover, all integers) instead of the numpy reference;
+        the caller resolves it (e.g. ``jit.available()``).
     """
-    if isinstance(incidence, np.ndarray):
-        inc = incidence.astype(bool, copy=False)
-        if _compiled(compiled):
-            rank, scale = _keys(np.zeros(inc.shape[0], dtype=np.int64), priority)
-            chosen, covered_by = greedy_cover_dense(inc, None if priority is None else rank, scale)
-            return Cover(chosen, covered_by)
-        return _greedy_cover_dense(inc, priority)
     inc = sp.csr_matrix(incidence, dtype=bool)
     inc.sum_duplicates()
     by_element = inc.T.tocsr()
     gains, scale = _keys(np.diff(inc.indptr), priority)
+    if compiled and jit.available():
+        chosen, covered_by = greedy_kernel(inc.indptr.astype(np.int64), inc.indices.astype(np.int64),
+                                           by_element.indptr.astype(np.int64),
+                                           by_element.indices.astype(np.int64), gains, scale)
+        return Cover(chosen, covered_by)
     covered = np.zeros(inc.shape[1], dtype=bool)
     covered_by = np.full(inc.shape[1], -1, dtype=np.int64)
     coverable = int(np.count_nonzero(np.diff(by_element.indptr)))
@@ -97,18 +97,17 @@ def greedy_cover(incidence, *, progress: Callable[[int, int], None] | None = Non
         chosen.append(j)
         n_covered += new.size
         # Only the sets that contain a newly covered element lose gain.
-        touched = by_element[new].indices
-        np.add.at(gains, touched, -scale)
+        np.subtract.at(gains, _rows(by_element, new), scale)
         if progress is not None:
             progress(n_covered, coverable)
     return Cover(np.asarray(chosen, dtype=np.int64), covered_by)
 
 
-def _compiled(requested: bool | None) -> bool:
-    """Whether to run the compiled greedy: as requested, or (None) whenever numba is available."""
-    if requested is False:
-        return False
-    return jit.use_compiled(True) if requested else jit.available()
+def _rows(matrix: sp.csr_matrix, rows: np.ndarray) -> np.ndarray:
+    """The column indices of the given rows of a CSR matrix, concatenated (``matrix[rows].indices``, faster)."""
+    start = matrix.indptr[rows]
+    count = matrix.indptr[rows + 1] - start
+    return matrix.indices[np.repeat(start - np.cumsum(count) + count, count) + np.arange(count.sum())]
 
 
 def _keys(counts: np.ndarray, priority: np.ndarray | None) -> tuple[np.ndarray, int]:
@@ -128,89 +127,40 @@ def _keys(counts: np.ndarray, priority: np.ndarray | None) -> tuple[np.ndarray, 
     return np.asarray(counts, dtype=np.int64) * scale + rank, scale
 
 
-def _greedy_cover_dense(inc: np.ndarray, priority: np.ndarray | None = None) -> Cover:
-    """:func:`greedy_cover` for a dense incidence: the same choices, by row sums of its transpose."""
-    # (n_elements, n_sets) as uint8: summing a few rows is then a fast contiguous reduction.
-    by_element = np.ascontiguousarray(inc.T).view(np.uint8)
-    gains, scale = _keys(by_element.sum(axis=0, dtype=np.int32), priority)   # int32 sums: 2x faster
-    uncovered = np.ones(inc.shape[1], dtype=np.uint8)
-    covered_by = np.full(inc.shape[1], -1, dtype=np.int64)
-    chosen = []
-    # Few numpy calls per pick: a path cover makes 20-30 picks, each only microseconds of work.
-    while gains.size:
-        j = int(gains.argmax())
-        if gains[j] < scale:                # gain 0: nothing left to cover
-            break
-        new = np.flatnonzero(by_element[:, j] & uncovered)
-        uncovered[new] = 0
-        covered_by[new] = j
-        chosen.append(j)
-        step = by_element[new].sum(axis=0, dtype=np.int32)
-        gains -= np.multiply(step, scale, dtype=np.int64) if scale > 1 else step
-    return Cover(np.asarray(chosen, dtype=np.int64), covered_by)
+@jit.jit
+def greedy_kernel(set_start, set_elements, element_start, element_sets, keys, scale):
+    """:func:`greedy_cover` one scalar at a time on compressed rows; returns (chosen (K,), covered_by).
 
-
-def greedy_cover_plain(incidence, priority: np.ndarray | None = None) -> Cover:
-    """Reference greedy cover that recounts every set at every step (slow; for tests)."""
-    inc = sp.csr_matrix(incidence, dtype=bool).astype(np.int64)
-    covered = np.zeros(inc.shape[1], dtype=bool)
-    covered_by = np.full(inc.shape[1], -1, dtype=np.int64)
-    chosen = []
-    while True:
-        gains = inc @ (~covered).astype(np.int64)
-        j = int(np.argmax(gains)) if gains.size else 0
-        if not gains.size or gains[j] <= 0:
-            break
-        if priority is not None:
-            j = int(np.argmax(np.where(gains == gains[j], priority, -np.inf)))
-        members = inc.indices[inc.indptr[j]:inc.indptr[j + 1]]
-        new = members[~covered[members]]
-        covered[new] = True
-        covered_by[new] = j
-        chosen.append(j)
-    return Cover(np.asarray(chosen, dtype=np.int64), covered_by)
-
-
-# -- the greedy cover ----------------------------------------------------------------------------
-@compiled_function
-def _greedy_dense_kernel(by_element, rank, scale):
-    """Greedy set cover of a dense (n_elements, n_sets) incidence; keys gain·scale + rank (see cover._keys)."""
-    n_elements, n_sets = by_element.shape
-    gains = np.zeros(n_sets, dtype=np.int64)
-    for e in range(n_elements):               # branch-free row sweeps: LLVM vectorizes them
-        row = by_element[e]
-        for j in range(n_sets):
-            gains[j] += np.int64(row[j])
-    for j in range(n_sets):
-        gains[j] = gains[j] * scale + rank[j]
-    uncovered = np.ones(n_elements, dtype=np.bool_)
+    Parameters
+    ----------
+    set_start, set_elements : the elements of set j are ``set_elements[set_start[j]:set_start[j + 1]]``.
+    element_start, element_sets : the sets holding element e, likewise (the transpose).
+    keys : (n_sets,) int64 gain·scale + priority rank (see ``_keys``); overwritten.
+    scale : int, the R of ``_keys``.
+    """
+    n_sets = set_start.size - 1
+    n_elements = element_start.size - 1
     covered_by = np.full(n_elements, -1, dtype=np.int64)
     chosen = np.empty(n_sets, dtype=np.int64)
     picks = 0
     while n_sets > 0:
         j = 0
         for c in range(1, n_sets):
-            if gains[c] > gains[j]:
+            if keys[c] > keys[j]:
                 j = c
-        if gains[j] < scale:                  # gain 0: nothing left to cover
+        if keys[j] < scale:                   # gain 0: nothing left to cover
             break
-        for e in range(n_elements):
-            if uncovered[e] and by_element[e, j]:
-                uncovered[e] = False
+        for k in range(set_start[j], set_start[j + 1]):
+            e = set_elements[k]
+            if covered_by[e] < 0:
                 covered_by[e] = j
-                row = by_element[e]
-                for c in range(n_sets):       # every set holding e loses one
-                    gains[c] -= scale * np.int64(row[c])
+                for p in range(element_start[e], element_start[e + 1]):
+                    keys[element_sets[p]] -= scale    # every set holding e loses one
         chosen[picks] = j
         picks += 1
     return chosen[:picks].copy(), covered_by
 
 
-def greedy_cover_dense(incidence: np.ndarray, rank: np.ndarray | None, scale: int) -> tuple[np.ndarray, np.ndarray]:
-    """Compiled dense greedy: (chosen (K,), covered_by (n_elements,)) for an (n_sets, n_elements) bool array.
-
-    ``rank`` and ``scale`` are the tie-break keys of ``cover._keys`` (None: no priority).
-    """
-    by_element = np.ascontiguousarray(np.asarray(incidence, dtype=np.bool_).T)    # a view for path covers
-    r = np.zeros(by_element.shape[1], dtype=np.int64) if rank is None else np.ascontiguousarray(rank, np.int64)
-    return _greedy_dense_kernel(by_element, r, int(scale))
+def warm_up() -> None:
+    """Compile (or load from the cache) :func:`greedy_kernel` with the argument types real covers use."""
+    greedy_cover(np.eye(3, dtype=bool), compiled=True)
