@@ -12,15 +12,7 @@ from greedy_reference import greedy_cover_plain
 
 from prrr_planner.core.kinematics.robot import Robot
 from prrr_planner.core.maps.grid import grid_axis, rings
-from prrr_planner.core.maps.map_file import (
-    MapFileError,
-    load_any_map,
-    load_map,
-    load_orientation_map,
-    map_kind,
-    save_map,
-    save_orientation_map,
-)
+from prrr_planner.core.maps.map_file import MapFileError, load_map, save_map
 from prrr_planner.core.maps.orientation_map import (
     OrientationMapSettings,
     ball_incidence,
@@ -125,38 +117,41 @@ def test_phi0_slice_matches_the_2d_radius_map_domain(robot, small):
 
 
 def test_file_round_trip_kind_and_refusals(robot, small, tmp_path):
-    path = save_orientation_map(tmp_path / "o.npz", small)
-    assert map_kind(path) == "orientation_map"
-    m = load_orientation_map(path, robot)
+    path = save_map(tmp_path / "o.npz", small)
+    m = load_map(path, robot)
+    assert isinstance(m, type(small)) and m.meta["kind"] == "orientation_map"
     np.testing.assert_array_equal(m.radius, small.radius)
     assert m.criterion[1] == 1 and m.phi_step == SMALL.phi_step and m.geometry_hash == robot.geometry_hash()
-    assert isinstance(load_any_map(path, robot), type(small))
+    assert isinstance(load_map(path, robot, kind="orientation_map"), type(small))
     with np.load(path, allow_pickle=False) as data:
         assert data["radius"].dtype == np.float64 and data["domain"].dtype == bool and data["meta"].dtype.kind == "U"
-    with pytest.raises(MapFileError, match=r"kind 'orientation_map'.*build_map .*--orientation 0.6 0.3"):
-        load_map(path, robot)
+    # Asked for a 2-D map, the command rebuilds one at that path.
+    with pytest.raises(MapFileError, match=r"kind 'orientation_map', not 'radius_map'; rebuild it with: .*build_map "
+                                           r"--robot \S+ --redundancy 3 --epsilon 0.1 --delta 0.04 --samples 5 "
+                                           r"--seed 3 --out \S+o.npz$"):
+        load_map(path, robot, kind="radius_map")
     other = Robot(dataclasses.replace(robot.config, characteristic_length=0.3))
     with pytest.raises(MapFileError, match=r"another robot geometry.*--orientation"):
-        load_orientation_map(path, other)
+        load_map(path, other)
     with pytest.raises(MapFileError, match=r"redundancy r = 3, the robot uses r = 1.*--redundancy 1"):
-        load_orientation_map(path, robot.with_redundancy(1))
+        load_map(path, robot.with_redundancy(1))
     # A map from an older criterion is stale.
     with np.load(path, allow_pickle=False) as data:
         arrays = {k: data[k] for k in data.files}
     meta = json.loads(str(arrays["meta"]))
     np.savez(path, **{**arrays, "meta": np.array(json.dumps({**meta, "criterion_version": 0}))})
     with pytest.raises(MapFileError, match=r"stale.*rebuild it with: ros2 run prrr_planner build_map"):
-        load_any_map(path, robot)
+        load_map(path, robot)
     flat_path = save_map(tmp_path / "flat.npz", build_radius_map(robot, RadiusMapSettings(
         delta=0.05, samples=3, max_radius=0.1, workspace=SMALL.workspace)))
-    assert map_kind(flat_path) == "radius_map"
-    with pytest.raises(MapFileError, match="not 'orientation_map'|missing arrays"):
-        load_orientation_map(flat_path, robot)
+    assert load_map(flat_path, robot).meta["kind"] == "radius_map"
+    with pytest.raises(MapFileError, match="kind 'radius_map', not 'orientation_map'"):
+        load_map(flat_path, robot, kind="orientation_map")
 
 
 def test_cover_round_trip_and_version_1_files_are_refused(robot, small, tmp_path):
-    path = save_orientation_map(tmp_path / "o.npz", small)
-    m = load_orientation_map(path, robot)
+    path = save_map(tmp_path / "o.npz", small)
+    m = load_map(path, robot)
     np.testing.assert_array_equal(m.cover, small.cover)
     assert m.cover.dtype == np.int64 and m.cover.shape[1] == 3
     with np.load(path, allow_pickle=False) as data:
@@ -164,7 +159,7 @@ def test_cover_round_trip_and_version_1_files_are_refused(robot, small, tmp_path
     meta = json.loads(str(arrays["meta"]))
     np.savez(path, **{**arrays, "meta": np.array(json.dumps({**meta, "format_version": 1}))})
     with pytest.raises(MapFileError, match=r"format version 1, .*version 2; rebuild it with: .*--orientation"):
-        load_orientation_map(path, robot)
+        load_map(path, robot)
 
 
 def _grid_distances(m, a, b):
@@ -303,7 +298,7 @@ def test_compiled_cover_equals_numpy_cover(robot, small, source):
         m = small
     else:
         try:
-            m = load_orientation_map("config/maps/orientation_map_r3.npz", robot.with_redundancy(3))
+            m = load_map("config/maps/orientation_map_r3.npz", robot.with_redundancy(3), kind="orientation_map")
         except MapFileError as exc:
             pytest.skip(str(exc))
     coverer = PathCoverer(m, compiled=True)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 import zipfile
 
 import numpy as np
@@ -19,6 +20,8 @@ from prrr_planner.core.maps.cover import disc_incidence, greedy_cover
 from prrr_planner.core.maps.grid import grid_axis, rings
 from prrr_planner.core.maps.map_file import MapFileError, load_map, save_map
 from prrr_planner.core.maps.radius_map import (
+    CRITERION,
+    CRITERION_VERSION,
     RadiusMapSettings,
     build_radius_map,
     criterion_grid,
@@ -183,7 +186,9 @@ def test_map_file_round_trip(robot, small_map_file):
     ref = build_radius_map(robot, SMALL)
     np.testing.assert_array_equal(m.radius, ref.radius)
     np.testing.assert_array_equal(m.cover, ref.cover)
-    assert m.meta["format_version"] == 1 and m.meta["geometry_hash"] == robot.geometry_hash()
+    assert m.meta["format_version"] == 2 and m.meta["geometry_hash"] == robot.geometry_hash()
+    assert m.meta["kind"] == "radius_map" and (m.meta["criterion"], m.meta["criterion_version"]) == (
+        CRITERION, CRITERION_VERSION)
     assert m.meta["free_actuators"] == [1, 2, 3] and m.epsilon == 0.05 and m.delta == 0.03
     with np.load(small_map_file, allow_pickle=False) as data:
         assert data["x"].dtype == np.float64 and data["domain"].dtype == bool
@@ -215,6 +220,28 @@ def test_wrong_version_is_a_clear_error(robot, small_map_file):
         meta = json.loads(str(data["meta"]))
     rewrite(small_map_file, meta=np.array(json.dumps({**meta, "format_version": 99})))
     with pytest.raises(MapFileError, match=r"format version 99.*ros2 run prrr_planner build_map .*--redundancy 3"):
+        load_map(small_map_file, robot)
+
+
+@pytest.mark.parametrize("change", [{"criterion_version": CRITERION_VERSION + 1}, {"criterion": "manipulability"},
+                                    {"criterion": None}])
+def test_a_map_of_another_or_no_criterion_is_refused(robot, small_map_file, change):
+    with np.load(small_map_file, allow_pickle=False) as data:
+        meta = json.loads(str(data["meta"]))
+    meta = {k: v for k, v in {**meta, **change}.items() if v is not None}
+    rewrite(small_map_file, meta=np.array(json.dumps(meta)))
+    match = "lacks ['criterion']" if "criterion" not in meta else "stale: built by criterion"
+    with pytest.raises(MapFileError, match=re.escape(match) + r".*rebuild it with: ros2 run prrr_planner build_map"):
+        load_map(small_map_file, robot)
+
+
+def test_a_2d_map_of_format_version_1_is_refused_with_the_rebuild_command(robot, small_map_file):
+    with np.load(small_map_file, allow_pickle=False) as data:
+        meta = json.loads(str(data["meta"]))
+    old = {k: v for k, v in meta.items() if k not in ("kind", "criterion", "criterion_version")}
+    rewrite(small_map_file, meta=np.array(json.dumps({**old, "format_version": 1})))
+    with pytest.raises(MapFileError, match=r"format version 1, this package reads radius_map format version 2; "
+                                           r"rebuild it with: ros2 run prrr_planner build_map .*--redundancy 3"):
         load_map(small_map_file, robot)
 
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from . import jit
 from .kinematics.robot import Robot
-from .maps.map_file import load_any_map
+from .maps.map_file import check_map, load_map
 from .maps.orientation_map import OrientationMap
 from .maps.path_cover import PathCoverer, resample_path
 from .maps.radius_map import RadiusMap
@@ -169,9 +169,9 @@ class RedundancyPlanner:
         ``settings`` are :class:`PlannerSettings` fields, e.g. ``variant='c/m', seed=1, time_budget=0.05``.
         """
         robot = Robot.from_yaml(robot_yaml)
-        radius_map = load_any_map(map_npz, robot_yaml=str(robot_yaml))
+        radius_map = load_map(map_npz, robot_yaml=str(robot_yaml))        # read once: its r decides the robot's
         robot = robot.with_redundancy(radius_map.redundancy)
-        radius_map = load_any_map(map_npz, robot, robot_yaml=str(robot_yaml))
+        check_map(radius_map, map_npz, robot, robot_yaml=str(robot_yaml))
         return cls(robot, radius_map, PlannerSettings(**settings))
 
     @staticmethod

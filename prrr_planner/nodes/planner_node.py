@@ -40,7 +40,7 @@ from prrr_planner.core import jit
 from prrr_planner.core.execution import motion_check
 from prrr_planner.core.execution.timeline import Timeline
 from prrr_planner.core.kinematics.robot import Robot
-from prrr_planner.core.maps.map_file import load_any_map
+from prrr_planner.core.maps.map_file import load_map
 from prrr_planner.core.motion import MotionSettings, RobotState, motion_for_plan
 from prrr_planner.core.planner import Plan, PlannerSettings, RedundancyPlanner
 from prrr_planner.nodes.cdr import decode_path, encode_joint_state, encode_joint_trajectory, header_stamp
@@ -207,7 +207,7 @@ class PlannerNode(Node):
         try:
             robot = Robot.from_yaml(robot_yaml)
             map_file = values["map_file"] or str(default_map(robot.redundancy))
-            return robot, load_any_map(map_file, robot, robot_yaml=robot_yaml), map_file
+            return robot, load_map(map_file, robot, robot_yaml=robot_yaml), map_file
         except ValueError as exc:
             raise StartupError(str(exc)) from None
 

@@ -12,7 +12,7 @@ import numpy as np
 from tqdm import tqdm
 
 from prrr_planner.core.kinematics.robot import Robot
-from prrr_planner.core.maps.map_file import save_map, save_orientation_map
+from prrr_planner.core.maps.map_file import save_map
 from prrr_planner.core.maps.orientation_map import OrientationMapSettings, build_orientation_map
 from prrr_planner.core.maps.radius_map import RadiusMapSettings, build_radius_map
 from prrr_planner.resources import default_map, default_robot_yaml
@@ -117,7 +117,7 @@ def build_orientation(args, robot) -> int:
     m = build_orientation_map(robot, settings, workers=args.workers, progress=bars.update)
     wall = time.perf_counter() - t0
     bars.close()
-    save_orientation_map(out, m)
+    save_map(out, m)
     rho = m.radius[m.domain]
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     print(f"orientation map for r = {robot.redundancy}: {m.phi.size} slices {m.phi[0]:.4f} .. {m.phi[-1]:.4f} rad "

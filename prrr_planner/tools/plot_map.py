@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from prrr_planner.core.maps.map_file import load_map, load_orientation_map, map_kind
+from prrr_planner.core.maps.map_file import load_map
+from prrr_planner.core.maps.orientation_map import OrientationMap
 from prrr_planner.resources import default_map
 
 
@@ -88,14 +89,13 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     path = args.map or str(default_map(3))
     try:
-        orientation = map_kind(path) == "orientation_map"
-        m = load_orientation_map(path) if orientation else load_map(path)
+        m = load_map(path)
     except ValueError as exc:
         print(f"plot_map: {exc}", file=sys.stderr)
         return 2
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    if orientation:
+    if isinstance(m, OrientationMap):
         print(f"wrote {plot_orientation(m, out / f'orientation_map_r{m.redundancy}.png')}")
         return 0
     for f in (plot_radius(m, out / f"radius_map_r{m.redundancy}.png"),

@@ -60,7 +60,7 @@ def disc_incidence(radius: np.ndarray, domain: np.ndarray, delta: float) -> sp.c
 
 
 def greedy_cover(incidence, *, progress: Callable[[int, int], None] | None = None,
-                 priority: np.ndarray | None = None, compiled: bool = False) -> Cover:
+                 priority: np.ndarray | None = None, compiled: bool = jit.available()) -> Cover:
     """Greedy set cover with the lazy gain update; ties go to the highest priority, then the lowest set index.
 
     Parameters
@@ -70,14 +70,14 @@ def greedy_cover(incidence, *, progress: Callable[[int, int], None] | None = Non
     progress : called as ``progress(covered, coverable)`` after each choice (numpy reference only).
     priority : (n_sets,) non-negative ints: among sets of equal gain take the highest priority,
         then the lowest index.
-    compiled : run :func:`greedy_kernel` (the same cover, all integers) instead of the numpy reference;
-        the caller resolves it (e.g. ``jit.available()``).
+    compiled : run :func:`greedy_kernel` (the same cover, all integers; it calls no ``progress``) instead
+        of the numpy reference, as the caller decided (default: whenever numba is available).
     """
     inc = sp.csr_matrix(incidence, dtype=bool)
     inc.sum_duplicates()
     by_element = inc.T.tocsr()
     gains, scale = _keys(np.diff(inc.indptr), priority)
-    if compiled and jit.available():
+    if compiled:
         chosen, covered_by = greedy_kernel(inc.indptr.astype(np.int64), inc.indices.astype(np.int64),
                                            by_element.indptr.astype(np.int64),
                                            by_element.indices.astype(np.int64), gains, scale)

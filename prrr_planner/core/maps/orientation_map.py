@@ -34,13 +34,9 @@ from ..jit import jit
 from ..kinematics.robot import Robot
 from .cover import greedy_cover
 from .grid import grid_axis
-from .radius_map import MapMeta, criterion_grid, feasible_grid, sample_actuators
+from .radius_map import CRITERION, CRITERION_VERSION, MapMeta, criterion_grid, feasible_grid, sample_actuators
 
 KIND = "orientation_map"
-CRITERION = "dexterity 1/cond(J_h), J_h = diag(1, 1, L) A^-1 B"
-# Bump when Robot.dexterity_from_state (or the feasibility rule) changes what f is: maps built by an
-# older criterion are then refused with the rebuild command.
-CRITERION_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -276,7 +272,7 @@ def orientation_cover(radius: np.ndarray, domain: np.ndarray, delta: float, phi_
             if done // step != last[0] or done == total:
                 last[0] = done // step
                 progress(done, total)
-    chosen = greedy_cover(inc, progress=report).chosen
+    chosen = greedy_cover(inc, progress=report, compiled=False).chosen      # the reference: it reports progress
     return np.column_stack(np.unravel_index(flat[chosen], domain.shape)).astype(np.int64).reshape(-1, 3)
 
 

@@ -288,7 +288,7 @@ class PathCoverer:
         incidence = sp.csr_matrix((np.ones(cand.size, dtype=bool), (lookup[cand], traj)), shape=(first.size, M))
         # Ties go to the neighbourhood whose last covered point comes earliest along the path, so the
         # cover sweeps along the path (fewer points than grid-order ties).
-        result = greedy_cover(incidence, priority=M - traj[first])
+        result = greedy_cover(incidence, priority=M - traj[first], compiled=False)
         rank = np.full(first.size, -1, dtype=np.int64)
         rank[result.chosen] = np.arange(result.chosen.size)
         covered_by = np.full(M, -1, dtype=np.int64)

@@ -17,6 +17,12 @@ from ..kinematics.robot import Robot
 from .cover import disc_incidence, greedy_cover
 from .grid import grid_axis, rings
 
+KIND = "radius_map"
+# The criterion identity every map records: bump the version when Robot.dexterity_from_state (or the
+# feasibility rule) changes what f is; maps built by another criterion are refused with the rebuild command.
+CRITERION = "dexterity 1/cond(J_h), J_h = diag(1, 1, L) A^-1 B"
+CRITERION_VERSION = 1
+
 
 @dataclass(frozen=True)
 class RadiusMapSettings:
@@ -79,7 +85,7 @@ class RadiusMap(MapMeta):
     radius : (nx, ny) ρ_o in m; 0 outside the domain.
     domain : (nx, ny) bool, grid points feasible for every sample in Q_r.
     cover : (K, 2) int grid indices (ix, iy) of the workspace cover.
-    meta : provenance (format version, geometry hash, r, ε, δ, N_q, seed, φ₀, ...).
+    meta : provenance (kind, format version, geometry hash, r, ε, δ, N_q, seed, φ₀, criterion, ...).
     """
 
     x: np.ndarray
@@ -200,7 +206,8 @@ def build_radius_map(robot: Robot, settings: RadiusMapSettings = RadiusMapSettin
     radius = radius_from_criterion(f, domain, settings.delta, settings.epsilon, settings.max_radius,
                                    progress=report("radius"))
     incidence = disc_incidence(radius, domain, settings.delta)
-    chosen = greedy_cover(incidence, progress=report("cover")).chosen      # flat grid indices
+    # The numpy reference: it reports progress per pick (the build is offline).
+    chosen = greedy_cover(incidence, progress=report("cover"), compiled=False).chosen    # flat grid indices
     cover = np.column_stack(np.unravel_index(chosen, domain.shape)).astype(np.int64).reshape(-1, 2)
     meta = map_meta(robot, settings)
     return RadiusMap(x, y, radius, domain, cover, meta)
@@ -209,11 +216,12 @@ def build_radius_map(robot: Robot, settings: RadiusMapSettings = RadiusMapSettin
 def map_meta(robot: Robot, settings: RadiusMapSettings) -> dict:
     """Provenance recorded in a map file (the geometry hash ties it to ``robot.yaml``)."""
     return {
-        "geometry_hash": robot.geometry_hash(),
+        "kind": KIND, "geometry_hash": robot.geometry_hash(),
         "redundancy": robot.redundancy,
         "free_actuators": [i + 1 for i in robot.free_actuators],
         "epsilon": settings.epsilon, "delta": settings.delta, "samples": int(settings.samples),
         "seed": int(settings.seed), "phi0": settings.phi0, "max_radius": settings.max_radius,
         "working_mode": robot.config.working_mode,
         "characteristic_length": robot.config.characteristic_length,
+        "criterion": CRITERION, "criterion_version": CRITERION_VERSION,
     }
