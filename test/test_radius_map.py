@@ -296,3 +296,14 @@ def test_shipped_maps_are_what_the_builder_makes_now(robot, r):
     fresh = build_radius_map(robot.with_redundancy(r), settings)
     for name in ("x", "y", "radius", "domain", "cover"):
         np.testing.assert_array_equal(getattr(fresh, name), getattr(shipped, name))
+
+
+def test_from_files_reads_the_map_file_once(monkeypatch):
+    from prrr_planner.core.maps import map_file
+    from prrr_planner.core.planner import RedundancyPlanner
+    reads = []
+    read = map_file._read
+    monkeypatch.setattr(map_file, "_read", lambda path, fail: reads.append(path) or read(path, fail))
+    planner = RedundancyPlanner.from_files(ROOT / "config" / "robot.yaml", ROOT / "config" / "maps" / "radius_map_r2.npz")
+    assert planner.robot.redundancy == planner.map.redundancy == 2
+    assert len(reads) == 1
