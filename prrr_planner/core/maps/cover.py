@@ -4,8 +4,8 @@ Always take the disc (or ball) that covers most still-uncovered elements. The la
 paper's: after a choice only the discs that share a newly covered element are recounted (the paper's
 |o - o_max| ≤ ρ_o + ρ_omax test, made exact), and discs that cover nothing new are never picked again.
 
-:func:`greedy_cover` is the numpy reference on a sparse incidence (a map build's incidence holds up to
-~10⁸ pairs, far beyond a dense matrix); :func:`greedy_kernel` is its compiled twin on the same
+:func:`greedy_cover` is the numpy reference on a sparse incidence (a map build's incidence is far beyond
+a dense matrix: n² cells for n domain points); :func:`greedy_kernel` is its compiled twin on the same
 compressed rows, called by :func:`greedy_cover` and by the compiled path cover.
 """
 

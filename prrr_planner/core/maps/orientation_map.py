@@ -103,19 +103,6 @@ class OrientationMap(MapMeta):
     def phi_step(self) -> float:
         return float(self.meta["phi_step"])
 
-    @property
-    def characteristic_length(self) -> float:
-        return float(self.meta["characteristic_length"])
-
-    @property
-    def geometry_hash(self) -> str:
-        return str(self.meta["geometry_hash"])
-
-    @property
-    def criterion(self) -> tuple[str, int]:
-        """(name, version) of the criterion that built the map."""
-        return str(self.meta["criterion"]), int(self.meta["criterion_version"])
-
     def points(self, index: np.ndarray) -> np.ndarray:
         """Poses (K, 3) (x [m], y [m], φ [rad]) of grid indices (K, 3) = (iφ, ix, iy)."""
         index = np.asarray(index).reshape(-1, 3)

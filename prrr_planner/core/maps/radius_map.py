@@ -58,7 +58,7 @@ class RadiusMapSettings:
 
 
 class MapMeta:
-    """What every map kind reads from its recorded ``meta``: grid spacing, ε and the redundancy r."""
+    """What every map kind reads from its recorded ``meta``: grid spacing, ε, r, L, geometry and criterion."""
 
     meta: dict
 
@@ -73,6 +73,19 @@ class MapMeta:
     @property
     def redundancy(self) -> int:
         return int(self.meta["redundancy"])
+
+    @property
+    def characteristic_length(self) -> float:
+        return float(self.meta["characteristic_length"])
+
+    @property
+    def geometry_hash(self) -> str:
+        return str(self.meta["geometry_hash"])
+
+    @property
+    def criterion(self) -> tuple[str, int]:
+        """(name, version) of the criterion that built the map."""
+        return str(self.meta["criterion"]), int(self.meta["criterion_version"])
 
 
 @dataclass(frozen=True, eq=False)
