@@ -304,6 +304,7 @@ def test_from_files_reads_the_map_file_once(monkeypatch):
     reads = []
     read = map_file._read
     monkeypatch.setattr(map_file, "_read", lambda path, fail: reads.append(path) or read(path, fail))
-    planner = RedundancyPlanner.from_files(ROOT / "config" / "robot.yaml", ROOT / "config" / "maps" / "radius_map_r2.npz")
+    maps = ROOT / "config" / "maps"
+    planner = RedundancyPlanner.from_files(ROOT / "config" / "robot.yaml", maps / "radius_map_r2.npz")
     assert planner.robot.redundancy == planner.map.redundancy == 2
     assert len(reads) == 1
