@@ -8,20 +8,11 @@ import json
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from greedy_reference import greedy_cover_plain
 
 from prrr_planner.core.kinematics.robot import Robot
-from prrr_planner.core.maps.cover import greedy_cover_plain
 from prrr_planner.core.maps.grid import grid_axis, rings
-from prrr_planner.core.maps.map_file import (
-    MapFileError,
-    load_any_map,
-    load_map,
-    load_orientation_map,
-    map_kind,
-    save_map,
-    save_orientation_map,
-)
-from prrr_planner.core.maps.orientation_cover import OrientationCoverer
+from prrr_planner.core.maps.map_file import MapFileError, load_map, save_map
 from prrr_planner.core.maps.orientation_map import (
     OrientationMapSettings,
     ball_incidence,
@@ -29,6 +20,7 @@ from prrr_planner.core.maps.orientation_map import (
     build_orientation_map,
     phi_axis,
 )
+from prrr_planner.core.maps.path_cover import PathCoverer
 from prrr_planner.core.maps.radius_map import (
     RadiusMapSettings,
     build_radius_map,
@@ -125,38 +117,41 @@ def test_phi0_slice_matches_the_2d_radius_map_domain(robot, small):
 
 
 def test_file_round_trip_kind_and_refusals(robot, small, tmp_path):
-    path = save_orientation_map(tmp_path / "o.npz", small)
-    assert map_kind(path) == "orientation_map"
-    m = load_orientation_map(path, robot)
+    path = save_map(tmp_path / "o.npz", small)
+    m = load_map(path, robot)
+    assert isinstance(m, type(small)) and m.meta["kind"] == "orientation_map"
     np.testing.assert_array_equal(m.radius, small.radius)
     assert m.criterion[1] == 1 and m.phi_step == SMALL.phi_step and m.geometry_hash == robot.geometry_hash()
-    assert isinstance(load_any_map(path, robot), type(small))
+    assert isinstance(load_map(path, robot, kind="orientation_map"), type(small))
     with np.load(path, allow_pickle=False) as data:
         assert data["radius"].dtype == np.float64 and data["domain"].dtype == bool and data["meta"].dtype.kind == "U"
-    with pytest.raises(MapFileError, match=r"kind 'orientation_map'.*build_map .*--orientation 0.6 0.3"):
-        load_map(path, robot)
+    # Asked for a 2-D map, the command rebuilds one at that path.
+    with pytest.raises(MapFileError, match=r"kind 'orientation_map', not 'radius_map'; rebuild it with: .*build_map "
+                                           r"--robot \S+ --redundancy 3 --epsilon 0.1 --delta 0.04 --samples 5 "
+                                           r"--seed 3 --out \S+o.npz$"):
+        load_map(path, robot, kind="radius_map")
     other = Robot(dataclasses.replace(robot.config, characteristic_length=0.3))
     with pytest.raises(MapFileError, match=r"another robot geometry.*--orientation"):
-        load_orientation_map(path, other)
+        load_map(path, other)
     with pytest.raises(MapFileError, match=r"redundancy r = 3, the robot uses r = 1.*--redundancy 1"):
-        load_orientation_map(path, robot.with_redundancy(1))
+        load_map(path, robot.with_redundancy(1))
     # A map from an older criterion is stale.
     with np.load(path, allow_pickle=False) as data:
         arrays = {k: data[k] for k in data.files}
     meta = json.loads(str(arrays["meta"]))
     np.savez(path, **{**arrays, "meta": np.array(json.dumps({**meta, "criterion_version": 0}))})
     with pytest.raises(MapFileError, match=r"stale.*rebuild it with: ros2 run prrr_planner build_map"):
-        load_any_map(path, robot)
+        load_map(path, robot)
     flat_path = save_map(tmp_path / "flat.npz", build_radius_map(robot, RadiusMapSettings(
         delta=0.05, samples=3, max_radius=0.1, workspace=SMALL.workspace)))
-    assert map_kind(flat_path) == "radius_map"
-    with pytest.raises(MapFileError, match="not 'orientation_map'|missing arrays"):
-        load_orientation_map(flat_path, robot)
+    assert load_map(flat_path, robot).meta["kind"] == "radius_map"
+    with pytest.raises(MapFileError, match="kind 'radius_map', not 'orientation_map'"):
+        load_map(flat_path, robot, kind="orientation_map")
 
 
 def test_cover_round_trip_and_version_1_files_are_refused(robot, small, tmp_path):
-    path = save_orientation_map(tmp_path / "o.npz", small)
-    m = load_orientation_map(path, robot)
+    path = save_map(tmp_path / "o.npz", small)
+    m = load_map(path, robot)
     np.testing.assert_array_equal(m.cover, small.cover)
     assert m.cover.dtype == np.int64 and m.cover.shape[1] == 3
     with np.load(path, allow_pickle=False) as data:
@@ -164,7 +159,7 @@ def test_cover_round_trip_and_version_1_files_are_refused(robot, small, tmp_path
     meta = json.loads(str(arrays["meta"]))
     np.savez(path, **{**arrays, "meta": np.array(json.dumps({**meta, "format_version": 1}))})
     with pytest.raises(MapFileError, match=r"format version 1, .*version 2; rebuild it with: .*--orientation"):
-        load_orientation_map(path, robot)
+        load_map(path, robot)
 
 
 def _grid_distances(m, a, b):
@@ -237,7 +232,7 @@ def test_cover_equals_brute_force_greedy(small, seed):
     c = rng.uniform(0.45, 0.75, 2)
     X = np.column_stack([c[0] + 0.12 * np.cos(t), c[1] + 0.12 * np.sin(t), 0.5 * np.sin(t + seed)])
     X[:3, 2] = [2.0, -2.0, 0.1 + 2 * np.pi]               # off the φ range twice, and a full turn more
-    got = OrientationCoverer(small).cover(X)
+    got = PathCoverer(small).cover(X)
     points, covered_by, eligible = brute_force_cover(small, X)
     n_map = int(got.from_map.sum())
     np.testing.assert_array_equal(got.optimization_points[:n_map], points)
@@ -251,20 +246,37 @@ def test_cover_equals_brute_force_greedy(small, seed):
     o = got.optimization_points[got.covered_by[~own]]
     dphi = np.angle(np.exp(1j * (X[~own, 2] - o[:, 2])))
     d = np.sqrt(((X[~own, :2] - o[:, :2]) ** 2).sum(axis=1) + (small.characteristic_length * dphi) ** 2)
-    rho = OrientationCoverer(small).radius_at(o)
+    rho = PathCoverer(small).radius_at(o)
     assert np.all(d <= rho + 1e-9) and n_map < own.size + n_map
 
 
-def test_planner_picks_the_orientation_coverer(robot, small):
+def test_planner_reports_the_map_radius_of_each_optimization_point(robot, small):
     planner = RedundancyPlanner(robot, small)
-    assert isinstance(planner.coverer, OrientationCoverer)
+    assert isinstance(planner.coverer, PathCoverer) and planner.coverer.map is small
     assert planner.with_settings(seed=2).coverer is planner.coverer
     t = np.linspace(0, 2 * np.pi, 60)
     path = np.column_stack([0.6 + 0.1 * np.cos(t), 0.5 + 0.1 * np.sin(t), 0.3 * np.sin(t)])
     plan = planner.plan(path)
     assert plan.success, plan.message
     assert len(plan.optimization_points) < len(plan.trajectory_points)
-    assert np.all(plan.optimization_radii[:1] >= 0)
+    cover = planner.coverer.cover(plan.trajectory_points)
+    np.testing.assert_array_equal(plan.optimization_points, cover.optimization_points)
+    m, O, rho = small, plan.optimization_points, plan.optimization_radii
+    # A map point's radius is the map's ρ at its grid point; a trajectory point taken as it is has none.
+    k = np.rint((O[:, 2] - m.phi[0]) / m.phi_step).astype(int)
+    i = np.rint((O[:, 0] - m.x[0]) / m.delta).astype(int)
+    j = np.rint((O[:, 1] - m.y[0]) / m.delta).astype(int)
+    mp = cover.from_map
+    assert mp.any() and np.all(rho[mp] > 0)
+    np.testing.assert_array_equal(rho[mp], m.radius[k[mp], i[mp], j[mp]])
+    np.testing.assert_array_equal(rho[~mp], 0.0)
+    # Every trajectory point covered by a map point lies within that radius in (x, y, L·φ).
+    X, owner = plan.trajectory_points, cover.covered_by
+    by_map = mp[owner]
+    o = O[owner[by_map]]
+    dphi = np.angle(np.exp(1j * (X[by_map, 2] - o[:, 2])))
+    d = np.sqrt(((X[by_map, :2] - o[:, :2]) ** 2).sum(axis=1) + (m.characteristic_length * dphi) ** 2)
+    assert np.all(d <= rho[owner[by_map]] + 1e-9)
 
 
 def _random_rotating_path(rng, m, n):
@@ -286,11 +298,10 @@ def test_compiled_cover_equals_numpy_cover(robot, small, source):
         m = small
     else:
         try:
-            m = load_orientation_map("config/maps/orientation_map_r3.npz", robot.with_redundancy(3))
+            m = load_map("config/maps/orientation_map_r3.npz", robot.with_redundancy(3), kind="orientation_map")
         except MapFileError as exc:
             pytest.skip(str(exc))
-    coverer = OrientationCoverer(m)
-    assert coverer._compiled
+    coverer = PathCoverer(m, compiled=True)
     rng = np.random.default_rng(7)
     for n in (0, 1, 37, 201, 1500):
         X = _random_rotating_path(rng, m, n) if n else np.zeros((0, 3))

@@ -4,20 +4,24 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 import zipfile
 
 import numpy as np
 import pytest
 import scipy.sparse as sp
 from conftest import ROOT
+from greedy_reference import greedy_cover_plain
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from prrr_planner.core.kinematics.robot import Robot
-from prrr_planner.core.maps.cover import disc_incidence, greedy_cover, greedy_cover_plain
+from prrr_planner.core.maps.cover import disc_incidence, greedy_cover
 from prrr_planner.core.maps.grid import grid_axis, rings
 from prrr_planner.core.maps.map_file import MapFileError, load_map, save_map
 from prrr_planner.core.maps.radius_map import (
+    CRITERION,
+    CRITERION_VERSION,
     RadiusMapSettings,
     build_radius_map,
     criterion_grid,
@@ -149,15 +153,15 @@ def test_lazy_greedy_equals_plain_greedy_on_random_sets(n_sets, n_elements, dens
     np.testing.assert_array_equal(lazy.covered_by, plain.covered_by)
     coverable = np.asarray(inc.sum(axis=0)).ravel() > 0
     assert np.all((lazy.covered_by >= 0) == coverable)
-    # The dense form (path covers), with and without a tie-break priority, makes the same choices.
+    # A dense incidence, with and without a tie-break priority, makes the same choices.
     dense = inc.toarray()
     np.testing.assert_array_equal(greedy_cover(dense).chosen, plain.chosen)
-    # With a tie-break priority, dense and sparse (long paths) make the plain greedy's choices, also
+    # With a tie-break priority, dense, sparse and the compiled twin make the plain greedy's choices, also
     # with priorities so large that gain x (max priority + 1) passes int32.
     for priority in (rng.integers(0, 3, n_sets), rng.integers(0, 2 ** 40, n_sets)):
         expected = greedy_cover_plain(inc, priority=priority)
-        for form in (dense, inc):
-            got = greedy_cover(form, priority=priority)
+        for form, compiled in ((dense, False), (inc, False), (inc, True)):
+            got = greedy_cover(form, priority=priority, compiled=compiled)
             np.testing.assert_array_equal(got.chosen, expected.chosen)
             np.testing.assert_array_equal(got.covered_by, expected.covered_by)
 
@@ -182,7 +186,9 @@ def test_map_file_round_trip(robot, small_map_file):
     ref = build_radius_map(robot, SMALL)
     np.testing.assert_array_equal(m.radius, ref.radius)
     np.testing.assert_array_equal(m.cover, ref.cover)
-    assert m.meta["format_version"] == 1 and m.meta["geometry_hash"] == robot.geometry_hash()
+    assert m.meta["format_version"] == 2 and m.meta["geometry_hash"] == robot.geometry_hash()
+    assert m.meta["kind"] == "radius_map" and (m.meta["criterion"], m.meta["criterion_version"]) == (
+        CRITERION, CRITERION_VERSION)
     assert m.meta["free_actuators"] == [1, 2, 3] and m.epsilon == 0.05 and m.delta == 0.03
     with np.load(small_map_file, allow_pickle=False) as data:
         assert data["x"].dtype == np.float64 and data["domain"].dtype == bool
@@ -214,6 +220,28 @@ def test_wrong_version_is_a_clear_error(robot, small_map_file):
         meta = json.loads(str(data["meta"]))
     rewrite(small_map_file, meta=np.array(json.dumps({**meta, "format_version": 99})))
     with pytest.raises(MapFileError, match=r"format version 99.*ros2 run prrr_planner build_map .*--redundancy 3"):
+        load_map(small_map_file, robot)
+
+
+@pytest.mark.parametrize("change", [{"criterion_version": CRITERION_VERSION + 1}, {"criterion": "manipulability"},
+                                    {"criterion": None}])
+def test_a_map_of_another_or_no_criterion_is_refused(robot, small_map_file, change):
+    with np.load(small_map_file, allow_pickle=False) as data:
+        meta = json.loads(str(data["meta"]))
+    meta = {k: v for k, v in {**meta, **change}.items() if v is not None}
+    rewrite(small_map_file, meta=np.array(json.dumps(meta)))
+    match = "lacks ['criterion']" if "criterion" not in meta else "stale: built by criterion"
+    with pytest.raises(MapFileError, match=re.escape(match) + r".*rebuild it with: ros2 run prrr_planner build_map"):
+        load_map(small_map_file, robot)
+
+
+def test_a_2d_map_of_format_version_1_is_refused_with_the_rebuild_command(robot, small_map_file):
+    with np.load(small_map_file, allow_pickle=False) as data:
+        meta = json.loads(str(data["meta"]))
+    old = {k: v for k, v in meta.items() if k not in ("kind", "criterion", "criterion_version")}
+    rewrite(small_map_file, meta=np.array(json.dumps({**old, "format_version": 1})))
+    with pytest.raises(MapFileError, match=r"format version 1, this package reads radius_map format version 2; "
+                                           r"rebuild it with: ros2 run prrr_planner build_map .*--redundancy 3"):
         load_map(small_map_file, robot)
 
 
@@ -268,3 +296,15 @@ def test_shipped_maps_are_what_the_builder_makes_now(robot, r):
     fresh = build_radius_map(robot.with_redundancy(r), settings)
     for name in ("x", "y", "radius", "domain", "cover"):
         np.testing.assert_array_equal(getattr(fresh, name), getattr(shipped, name))
+
+
+def test_from_files_reads_the_map_file_once(monkeypatch):
+    from prrr_planner.core.maps import map_file
+    from prrr_planner.core.planner import RedundancyPlanner
+    reads = []
+    read = map_file._read
+    monkeypatch.setattr(map_file, "_read", lambda path, fail: reads.append(path) or read(path, fail))
+    maps = ROOT / "config" / "maps"
+    planner = RedundancyPlanner.from_files(ROOT / "config" / "robot.yaml", maps / "radius_map_r2.npz")
+    assert planner.robot.redundancy == planner.map.redundancy == 2
+    assert len(reads) == 1

@@ -18,9 +18,7 @@ import numpy as np
 
 from . import jit
 from .kinematics.robot import Robot
-from .maps.map_file import load_any_map
-from .maps.orientation_cover import OrientationCoverer
-from .maps.orientation_map import OrientationMap
+from .maps.map_file import check_map, load_map
 from .maps.path_cover import PathCoverer, resample_path
 from .maps.radius_map import RadiusMap
 from .optimize import spso_compiled
@@ -157,12 +155,12 @@ class RedundancyPlanner:
         self.robot = robot
         self.map = radius_map
         self.settings = settings
-        # The one decision for compiled kernels or the numpy reference, passed to every kernel user.
-        self.compiled = jit.use_compiled(settings.compiled)
+        # The one decision for compiled kernels or the numpy reference, passed to every kernel user
+        # (the warning that numba is missing comes with the first plan, see plan()).
+        self.compiled = compiled = bool(settings.compiled and jit.available())
         usable = (coverer is not None and coverer.map is radius_map
-                  and coverer.phi_tolerance == settings.phi_tolerance)
-        kind = OrientationCoverer if isinstance(radius_map, OrientationMap) else PathCoverer
-        self.coverer = coverer if usable else kind(radius_map, settings.phi_tolerance)
+                  and coverer.phi_tolerance == settings.phi_tolerance and coverer.compiled == compiled)
+        self.coverer = coverer if usable else PathCoverer(radius_map, settings.phi_tolerance, compiled=compiled)
 
     @classmethod
     def from_files(cls, robot_yaml, map_npz, **settings) -> RedundancyPlanner:
@@ -171,9 +169,9 @@ class RedundancyPlanner:
         ``settings`` are :class:`PlannerSettings` fields, e.g. ``variant='c/m', seed=1, time_budget=0.05``.
         """
         robot = Robot.from_yaml(robot_yaml)
-        radius_map = load_any_map(map_npz, robot_yaml=str(robot_yaml))
+        radius_map = load_map(map_npz, robot_yaml=str(robot_yaml))        # read once: its r decides the robot's
         robot = robot.with_redundancy(radius_map.redundancy)
-        radius_map = load_any_map(map_npz, robot, robot_yaml=str(robot_yaml))
+        check_map(radius_map, map_npz, robot, robot_yaml=str(robot_yaml))
         return cls(robot, radius_map, PlannerSettings(**settings))
 
     @staticmethod
@@ -192,11 +190,12 @@ class RedundancyPlanner:
             return 0.0
         from .execution import motion_check
         from .kinematics import compiled as kinematics_compiled
-        from .maps import cover
+        from .maps import cover, path_cover
         t0 = time.perf_counter()
         spso_compiled.warm_up()
         kinematics_compiled.warm_up()
-        cover.greedy_cover_dense(np.eye(3, dtype=bool), None, 1)
+        cover.warm_up()
+        path_cover.warm_up()
         motion_check.warm_up()
         return time.perf_counter() - t0
 
@@ -301,14 +300,15 @@ class RedundancyPlanner:
         if variant.reduced_points:
             cover = self.coverer.cover(X)
             points = cover.optimization_points
-            query = points if isinstance(self.map, OrientationMap) else points[:, :2]
-            radii = np.where(cover.from_map, self.coverer.radius_at(query), 0.0)
+            radii = np.where(cover.from_map, self.coverer.radius_at(points), 0.0)
         else:
             points, radii = X, np.zeros(len(X))
         budget = None if s.time_budget is None else max(s.time_budget - (time.perf_counter() - start), 1e-4)
         stops = {"swarm_size": s.swarm_size, "max_evaluations": s.max_evaluations, "time_budget": budget,
                  "stagnation": s.stagnation, "stagnation_tol": s.stagnation_tol,
                  "target": None if s.target is None else -s.target, "rng": np.random.default_rng(s.seed)}
+        if s.compiled and not self.compiled:
+            jit.use_compiled(True)                 # numba is missing: one warning for the package
         if self.compiled:
             result = spso_compiled.optimize_path(self.robot, points, early=variant.early_termination, side=side,
                                                  **stops)

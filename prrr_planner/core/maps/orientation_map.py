@@ -34,13 +34,9 @@ from ..jit import jit
 from ..kinematics.robot import Robot
 from .cover import greedy_cover
 from .grid import grid_axis
-from .radius_map import MapMeta, criterion_grid, feasible_grid, sample_actuators
+from .radius_map import CRITERION, CRITERION_VERSION, MapMeta, criterion_grid, feasible_grid, sample_actuators
 
 KIND = "orientation_map"
-CRITERION = "dexterity 1/cond(J_h), J_h = diag(1, 1, L) A^-1 B"
-# Bump when Robot.dexterity_from_state (or the feasibility rule) changes what f is: maps built by an
-# older criterion are then refused with the rebuild command.
-CRITERION_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -106,19 +102,6 @@ class OrientationMap(MapMeta):
     @property
     def phi_step(self) -> float:
         return float(self.meta["phi_step"])
-
-    @property
-    def characteristic_length(self) -> float:
-        return float(self.meta["characteristic_length"])
-
-    @property
-    def geometry_hash(self) -> str:
-        return str(self.meta["geometry_hash"])
-
-    @property
-    def criterion(self) -> tuple[str, int]:
-        """(name, version) of the criterion that built the map."""
-        return str(self.meta["criterion"]), int(self.meta["criterion_version"])
 
     def points(self, index: np.ndarray) -> np.ndarray:
         """Poses (K, 3) (x [m], y [m], φ [rad]) of grid indices (K, 3) = (iφ, ix, iy)."""
@@ -276,7 +259,7 @@ def orientation_cover(radius: np.ndarray, domain: np.ndarray, delta: float, phi_
             if done // step != last[0] or done == total:
                 last[0] = done // step
                 progress(done, total)
-    chosen = greedy_cover(inc, progress=report).chosen
+    chosen = greedy_cover(inc, progress=report, compiled=False).chosen      # the reference: it reports progress
     return np.column_stack(np.unravel_index(flat[chosen], domain.shape)).astype(np.int64).reshape(-1, 3)
 
 
