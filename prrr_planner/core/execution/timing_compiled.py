@@ -1,0 +1,399 @@
+"""numba twin of :mod:`.timing`: the same steps as scalar loops, one compiled call per timing.
+
+Each kernel mirrors the numpy function of the same name (``spline_derivatives``, ``stage_rows``,
+``sweep``, ``time_spline``, ``segment_peaks``, ``_slow_down``); the tests compare them (to
+rounding: the spline solves differ from scipy's in the order of operations). Without numba
+:mod:`..jit` returns the plain functions, which still run (slowly) in Python.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..jit import jit
+from .timing import MAX_ROUNDS, SLOW_DOWN, SWEEP_MARGIN, UNBOUNDED, WIDTH, Timing
+
+
+@jit(inline=True)
+def _solve_tridiagonal(sub, diag, sup, rhs):
+    """Thomas algorithm in place on rhs (n, m) for m right-hand sides; diag is overwritten."""
+    n = len(diag)
+    for i in range(1, n):
+        w = sub[i] / diag[i - 1]
+        diag[i] -= w * sup[i - 1]
+        for j in range(rhs.shape[1]):
+            rhs[i, j] -= w * rhs[i - 1, j]
+    for j in range(rhs.shape[1]):
+        rhs[n - 1, j] /= diag[n - 1]
+    for i in range(n - 2, -1, -1):
+        for j in range(rhs.shape[1]):
+            rhs[i, j] = (rhs[i, j] - sup[i] * rhs[i + 1, j]) / diag[i]
+
+
+@jit
+def spline_derivatives(s, q):
+    """q'(s_i), q''(s_i) (N, 6) of the natural cubic spline (second derivatives M by Thomas)."""
+    n, m = q.shape
+    h = s[1:] - s[:-1]
+    d1 = np.zeros((n, m))
+    M = np.zeros((n, m))
+    if n > 2:
+        sub = np.empty(n - 2)
+        diag = np.empty(n - 2)
+        sup = np.empty(n - 2)
+        rhs = np.empty((n - 2, m))
+        for i in range(1, n - 1):
+            sub[i - 1] = h[i - 1]
+            diag[i - 1] = 2.0 * (h[i - 1] + h[i])
+            sup[i - 1] = h[i]
+            for j in range(m):
+                rhs[i - 1, j] = 6.0 * ((q[i + 1, j] - q[i, j]) / h[i] - (q[i, j] - q[i - 1, j]) / h[i - 1])
+        _solve_tridiagonal(sub, diag, sup, rhs)
+        M[1:-1] = rhs
+    for i in range(n - 1):
+        for j in range(m):
+            d1[i, j] = (q[i + 1, j] - q[i, j]) / h[i] - h[i] * (2.0 * M[i, j] + M[i + 1, j]) / 6.0
+    for j in range(m):
+        d1[n - 1, j] = (q[n - 1, j] - q[n - 2, j]) / h[n - 2] + h[n - 2] * (M[n - 2, j] + 2.0 * M[n - 1, j]) / 6.0
+    return d1, M
+
+
+@jit
+def stage_rows(ds, d1, d2, amax):
+    """w, κ (N-1, 12) and the still-row cap (N-1,) of every segment, as timing.stage_rows."""
+    n, m = d1.shape
+    w = np.full((n - 1, 2 * m), np.inf)
+    kappa = np.zeros((n - 1, 2 * m))
+    still = np.full(n - 1, np.inf)
+    for i in range(n - 1):
+        for r in range(2 * m):
+            j = r % m
+            if r < m:
+                g1, g2 = d1[i, j], d2[i, j]
+            else:
+                g1, g2 = d1[i + 1, j] + 2.0 * ds[i] * d2[i + 1, j], d2[i + 1, j]
+            if g1 != 0.0:
+                w[i, r] = amax[j] / abs(g1)
+                if np.isfinite(w[i, r]):
+                    kappa[i, r] = g2 / g1
+            elif g2 != 0.0:
+                still[i] = min(still[i], amax[j] / abs(g2))
+    return w, kappa, still
+
+
+@jit
+def stage_caps(w, kappa, still):
+    """Largest x_i per segment from the pairwise intersections of its rows, as timing.stage_caps."""
+    n, rows = w.shape
+    out = still.copy()
+    for i in range(n):
+        for a in range(rows):
+            for b in range(a + 1, rows):
+                gap = abs(kappa[i, a] - kappa[i, b])
+                if gap > 0.0:
+                    v = (w[i, a] + w[i, b]) / gap
+                    if v < out[i]:
+                        out[i] = v
+    return out
+
+
+@jit
+def speed_caps(d1, vmax, segment_speed):
+    n, m = d1.shape
+    cap = np.full(n, np.inf)
+    for i in range(n):
+        for j in range(m):
+            if d1[i, j] != 0.0:
+                cap[i] = min(cap[i], (vmax[j] / abs(d1[i, j])) ** 2)
+        if i > 0:
+            cap[i] = min(cap[i], segment_speed[i - 1] ** 2)
+        if i < n - 1:
+            cap[i] = min(cap[i], segment_speed[i] ** 2)
+    return cap
+
+
+@jit
+def sweep(ds, w, kappa, cap):
+    """Backward then forward pass, as timing.sweep."""
+    n = len(cap)
+    rows = w.shape[1]
+    K = np.zeros(n)
+    for i in range(n - 2, -1, -1):
+        two = 2.0 * ds[i]
+        best = cap[i]
+        for r in range(rows):
+            if np.isfinite(w[i, r]):
+                dec = 1.0 - two * kappa[i, r]
+                if dec > 0.0:
+                    best = min(best, (K[i + 1] + two * w[i, r]) / dec)
+                acc = two * kappa[i, r] - 1.0
+                if acc > 0.0:
+                    best = min(best, two * w[i, r] / acc)
+        K[i] = max(best, 0.0)
+    x = np.zeros(n)
+    for i in range(n - 1):
+        two = 2.0 * ds[i]
+        hi = (K[i + 1] - x[i]) / two
+        for r in range(rows):
+            if np.isfinite(w[i, r]):
+                hi = min(hi, w[i, r] - kappa[i, r] * x[i])
+        x[i + 1] = min(max(x[i] + two * hi, 0.0), K[i + 1])
+    return x
+
+
+@jit
+def sweep_times(ds, x):
+    n = len(x)
+    t = np.zeros(n)
+    for i in range(n - 1):
+        t[i + 1] = t[i] + 2.0 * ds[i] / (np.sqrt(x[i]) + np.sqrt(x[i + 1]))
+    return t
+
+
+@jit
+def time_spline(times, q):
+    """(v, a) at the knots of the C4 quintic spline through (t_i, q_i), at rest at both ends.
+
+    Unknowns z_i = (v_i, a_i) at the interior knots; continuity of jerk and snap at every interior
+    knot gives a block-tridiagonal system with 2 x 2 blocks, the same for all joints (only the
+    right-hand sides differ), solved by block Thomas. Equations are scaled by powers of the mean
+    neighbouring step, and a_i carries that step, so that the blocks are O(1).
+    """
+    n, m = q.shape
+    vel = np.zeros((n, m))
+    acc = np.zeros((n, m))
+    k_in = n - 2
+    if k_in < 1:
+        return vel, acc
+    B = np.zeros((k_in, 2, 2))
+    C = np.zeros((k_in, 2, 2))
+    D = np.zeros((k_in, 2, 2))
+    R = np.zeros((k_in, 2, m))
+    c = np.zeros(n)                                   # a_i = a'_i / c_i
+    for i in range(1, n - 1):
+        c[i] = 0.5 * (times[i + 1] - times[i - 1])
+    for i in range(1, n - 1):
+        h = times[i] - times[i - 1]
+        k = times[i + 1] - times[i]
+        e2 = c[i] ** 2
+        e3 = c[i] ** 3
+        r = i - 1
+        # jerk row (times c_i^2), snap row (times c_i^3); columns (v, a') of knots i-1, i, i+1
+        B[r, 0, 0] = -24.0 / h ** 2 * e2
+        B[r, 0, 1] = -3.0 / h * e2 / c[i - 1] if i > 1 else 0.0
+        C[r, 0, 0] = (-36.0 / h ** 2 + 36.0 / k ** 2) * e2
+        C[r, 0, 1] = (9.0 / h + 9.0 / k) * e2 / c[i]
+        D[r, 0, 0] = 24.0 / k ** 2 * e2
+        D[r, 0, 1] = -3.0 / k * e2 / c[i + 1] if i < n - 2 else 0.0
+        B[r, 1, 0] = -168.0 / h ** 3 * e3
+        B[r, 1, 1] = -24.0 / h ** 2 * e3 / c[i - 1] if i > 1 else 0.0
+        C[r, 1, 0] = (-192.0 / h ** 3 - 192.0 / k ** 3) * e3
+        C[r, 1, 1] = (36.0 / h ** 2 - 36.0 / k ** 2) * e3 / c[i]
+        D[r, 1, 0] = -168.0 / k ** 3 * e3
+        D[r, 1, 1] = 24.0 / k ** 2 * e3 / c[i + 1] if i < n - 2 else 0.0
+        if i == 1:
+            B[r, 0, 0] = 0.0
+            B[r, 1, 0] = 0.0
+        if i == n - 2:
+            D[r, 0, 0] = 0.0
+            D[r, 1, 0] = 0.0
+        for j in range(m):
+            dm = q[i, j] - q[i - 1, j]
+            dp = q[i + 1, j] - q[i, j]
+            R[r, 0, j] = (60.0 * dp / k ** 3 - 60.0 * dm / h ** 3) * e2
+            R[r, 1, j] = (-360.0 * dp / k ** 4 - 360.0 * dm / h ** 4) * e3
+    for r in range(1, k_in):                          # block forward elimination
+        p = C[r - 1]
+        det = p[0, 0] * p[1, 1] - p[0, 1] * p[1, 0]
+        i00, i01, i10, i11 = p[1, 1] / det, -p[0, 1] / det, -p[1, 0] / det, p[0, 0] / det
+        b = B[r]
+        w00 = b[0, 0] * i00 + b[0, 1] * i10
+        w01 = b[0, 0] * i01 + b[0, 1] * i11
+        w10 = b[1, 0] * i00 + b[1, 1] * i10
+        w11 = b[1, 0] * i01 + b[1, 1] * i11
+        d = D[r - 1]
+        C[r, 0, 0] -= w00 * d[0, 0] + w01 * d[1, 0]
+        C[r, 0, 1] -= w00 * d[0, 1] + w01 * d[1, 1]
+        C[r, 1, 0] -= w10 * d[0, 0] + w11 * d[1, 0]
+        C[r, 1, 1] -= w10 * d[0, 1] + w11 * d[1, 1]
+        for j in range(m):
+            R[r, 0, j] -= w00 * R[r - 1, 0, j] + w01 * R[r - 1, 1, j]
+            R[r, 1, j] -= w10 * R[r - 1, 0, j] + w11 * R[r - 1, 1, j]
+    for r in range(k_in - 1, -1, -1):                 # back substitution
+        p = C[r]
+        det = p[0, 0] * p[1, 1] - p[0, 1] * p[1, 0]
+        for j in range(m):
+            y0, y1 = R[r, 0, j], R[r, 1, j]
+            if r < k_in - 1:
+                y0 -= D[r, 0, 0] * R[r + 1, 0, j] + D[r, 0, 1] * R[r + 1, 1, j]
+                y1 -= D[r, 1, 0] * R[r + 1, 0, j] + D[r, 1, 1] * R[r + 1, 1, j]
+            R[r, 0, j] = (p[1, 1] * y0 - p[0, 1] * y1) / det
+            R[r, 1, j] = (p[0, 0] * y1 - p[1, 0] * y0) / det
+    for r in range(k_in):
+        for j in range(m):
+            vel[r + 1, j] = R[r, 0, j]
+            acc[r + 1, j] = R[r, 1, j] / c[r + 1]
+    return vel, acc
+
+
+@jit(inline=True)
+def _d1(t, V0, A0, b3, b4, b5):
+    return V0 + t * (A0 + t * (3.0 * b3 + t * (4.0 * b4 + t * 5.0 * b5)))
+
+
+@jit(inline=True)
+def _d2(t, A0, b3, b4, b5):
+    return A0 + t * (6.0 * b3 + t * (12.0 * b4 + t * 20.0 * b5))
+
+
+@jit(inline=True)
+def _d3(t, b3, b4, b5):
+    return 6.0 * b3 + t * (24.0 * b4 + t * 60.0 * b5)
+
+
+@jit(inline=True)
+def _velocity_extremum(lo, hi, V0, A0, b3, b4, b5):
+    """|P'| at the root of P'' in [lo, hi] where P'' is monotonic and changes sign (safeguarded Newton)."""
+    flo = _d2(lo, A0, b3, b4, b5)
+    t = 0.5 * (lo + hi)
+    for _ in range(60):
+        f = _d2(t, A0, b3, b4, b5)
+        if f == 0.0:
+            break
+        if (f > 0.0) == (flo > 0.0):
+            lo, flo = t, f
+        else:
+            hi = t
+        g = _d3(t, b3, b4, b5)
+        nt = t - f / g if g != 0.0 else 0.5 * (lo + hi)
+        if not (lo < nt < hi):
+            nt = 0.5 * (lo + hi)
+        if abs(nt - t) < 1e-13:
+            t = nt
+            break
+        t = nt
+    return abs(_d1(t, V0, A0, b3, b4, b5))
+
+
+@jit
+def segment_peaks(times, q, vel, acc):
+    """Exact peaks (3, N-1, 6) of |v|, |a|, |jerk| of the segments' quintics, as timing.segment_peaks."""
+    n, m = q.shape
+    out = np.zeros((3, n - 1, m))
+    for i in range(n - 1):
+        T = times[i + 1] - times[i]
+        for j in range(m):
+            V0, V1 = vel[i, j] * T, vel[i + 1, j] * T
+            A0, A1 = acc[i, j] * T * T, acc[i + 1, j] * T * T
+            d = q[i + 1, j] - q[i, j]
+            b3 = 10.0 * d - 6.0 * V0 - 4.0 * V1 - 0.5 * (3.0 * A0 - A1)
+            b4 = -15.0 * d + 8.0 * V0 + 7.0 * V1 + 0.5 * (3.0 * A0 - 2.0 * A1)
+            b5 = 6.0 * d - 3.0 * V0 - 3.0 * V1 + 0.5 * (A1 - A0)
+            jp = max(abs(_d3(0.0, b3, b4, b5)), abs(_d3(1.0, b3, b4, b5)))
+            if b5 != 0.0:
+                tv = -b4 / (5.0 * b5)
+                if 0.0 < tv < 1.0:
+                    jp = max(jp, abs(_d3(tv, b3, b4, b5)))
+            # roots of the jerk parabola 60 b5 t^2 + 24 b4 t + 6 b3 in (0, 1): where |a| may peak
+            r1, r2 = 2.0, 2.0
+            qa, qb, qc = 60.0 * b5, 24.0 * b4, 6.0 * b3
+            if qa != 0.0:
+                disc = qb * qb - 4.0 * qa * qc
+                if disc >= 0.0:
+                    sq = np.sqrt(disc)
+                    r1, r2 = (-qb - sq) / (2.0 * qa), (-qb + sq) / (2.0 * qa)
+                    if r1 > r2:
+                        r1, r2 = r2, r1
+            elif qb != 0.0:
+                r1 = -qc / qb
+            ap = max(abs(_d2(0.0, A0, b3, b4, b5)), abs(_d2(1.0, A0, b3, b4, b5)))
+            vp = max(abs(V0), abs(V1))
+            lo = 0.0
+            for r in (r1, r2, 1.0):
+                if not (0.0 < r <= 1.0) or r <= lo:
+                    continue
+                if r < 1.0:
+                    ap = max(ap, abs(_d2(r, A0, b3, b4, b5)))
+                if _d2(lo, A0, b3, b4, b5) * _d2(r, A0, b3, b4, b5) < 0.0:
+                    vp = max(vp, _velocity_extremum(lo, r, V0, A0, b3, b4, b5))
+                lo = r
+            out[0, i, j] = vp / T
+            out[1, i, j] = ap / (T * T)
+            out[2, i, j] = jp / (T * T * T)
+    return out
+
+
+@jit
+def _slow_down(ratio, x, cap, width, slow):
+    """Cosine dips of the caps around the segments beyond a limit, as timing._slow_down."""
+    n = len(x)
+    factor = np.ones(n)
+    anyover = False
+    for i in range(n - 1):
+        rv, ra, rj = ratio[0, i], ratio[1, i], ratio[2, i]
+        if rv <= 1.0 and ra <= 1.0 and rj <= 1.0:
+            continue
+        anyover = True
+        need = 1.0
+        if rv > 0.0:
+            need = min(need, rv ** -2.0)
+        if ra > 0.0:
+            need = min(need, 1.0 / ra)
+        if rj > 0.0:
+            need = min(need, rj ** (-2.0 / 3.0))
+        need *= slow
+        for off in range(-width, width + 2):
+            k = i + off
+            if 0 <= k < n:
+                dist = max(abs(off - 0.5) - 0.5, 0.0)
+                dip = 0.5 * (1.0 + np.cos(np.pi * dist / (width + 0.5)))
+                factor[k] = min(factor[k], 1.0 - (1.0 - need) * dip)
+    for k in range(n):
+        if factor[k] < 1.0:
+            cap[k] = min(cap[k], factor[k] * x[k])
+    return anyover
+
+
+@jit
+def _ratios(peaks, vmax, amax, jmax):
+    n = peaks.shape[1]
+    out = np.zeros((3, n))
+    for i in range(n):
+        for j in range(peaks.shape[2]):
+            out[0, i] = max(out[0, i], peaks[0, i, j] / vmax[j])
+            out[1, i] = max(out[1, i], peaks[1, i, j] / amax[j])
+            out[2, i] = max(out[2, i], peaks[2, i, j] / jmax[j])
+    return out
+
+
+@jit(nogil=True)
+def timing_kernel(q, s, speed, vmax, amax, jmax, margin, width, slow, max_rounds):
+    """The timing loop of timing._time_optimal_numpy: times, v, a, x, peaks, rounds (-1: unbounded)."""
+    ds = s[1:] - s[:-1]
+    d1, d2 = spline_derivatives(s, q)
+    w, kappa, still = stage_rows(ds, d1, d2, amax * margin)
+    cap = speed_caps(d1, vmax * margin, speed)
+    cap[:-1] = np.minimum(cap[:-1], stage_caps(w, kappa, still))
+    rounds = 0
+    while True:
+        x = sweep(ds, w, kappa, cap)
+        times = sweep_times(ds, x)
+        for i in range(len(times) - 1):
+            if not (times[i + 1] > times[i]) or not np.isfinite(times[i + 1]):
+                return times, d1, d2, x, np.zeros((3, 1, 1)), -1
+        vel, acc = time_spline(times, q)
+        peaks = segment_peaks(times, q, vel, acc)
+        ratio = _ratios(peaks, vmax, amax, jmax)
+        if rounds == max_rounds or not _slow_down(ratio, x, cap, width, slow):
+            return times, vel, acc, x, peaks, rounds
+        rounds += 1
+
+
+def time_optimal_compiled(q, s, speed, vmax, amax, jmax) -> Timing:
+    """timing._time_optimal_numpy, compiled: same inputs (validated), same :class:`Timing`."""
+    times, vel, acc, x, peaks, rounds = timing_kernel(q, s, speed, vmax, amax, jmax, SWEEP_MARGIN, WIDTH,
+                                                      SLOW_DOWN, MAX_ROUNDS)
+    if rounds < 0:
+        raise ValueError(UNBOUNDED)
+    from .timing import stretched
+    return stretched(times, vel, acc, x, peaks, rounds, vmax, amax, jmax)
