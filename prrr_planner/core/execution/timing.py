@@ -25,6 +25,7 @@ loops) that :func:`time_optimal` runs by default when numba is available.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,6 +36,7 @@ from ..kinematics.limits import JointLimits
 SWEEP_MARGIN = 0.999   # the sweep aims this far inside the limits, so the quintics' small overshoots fit
 SLOW_DOWN = 0.995       # extra factor on a segment's x when it is slowed down (fewer rounds)
 WIDTH = 2              # half-width of a slow-down, segments
+END_POINTS = 3         # waypoints inserted in the first and the last segment (at 1/27, 1/9, 1/3)
 MAX_ROUNDS = 60        # slow-down rounds before the uniform stretch
 UNBOUNDED = ("the timing is unbounded: some moving joint has neither a velocity nor an acceleration limit "
              "(has_*_limits: false) and nothing else bounds it")
@@ -44,12 +46,18 @@ UNBOUNDED = ("the timing is unbounded: some moving joint has neither a velocity 
 class Timing:
     """Times, velocities and accelerations at the waypoints of a joint path.
 
+    The waypoints are the given ones plus ``END_POINTS`` inserted on the path's spline inside the
+    first and the last segment (the acceleration ramps up from 0 there; a coarse first segment
+    would make that ramp, and the whole motion, slower). M = N + 2 END_POINTS (N for N = 2).
+
     Attributes
     ----------
-    times : (N,) s from the start, times[0] = 0, strictly increasing.
-    velocities : (N, 6) m/s and rad/s, zero at both ends.
-    accelerations : (N, 6) m/s² and rad/s², zero at both ends.
-    path_speed : (N,) ṡ at the waypoints, path-parameter units per s.
+    positions : (M, 6) the waypoints to send, m and rad.
+    source : (M,) index of each waypoint in the given path, -1 for an inserted one.
+    times : (M,) s from the start, times[0] = 0, strictly increasing.
+    velocities : (M, 6) m/s and rad/s, zero at both ends.
+    accelerations : (M, 6) m/s² and rad/s², zero at both ends.
+    path_speed : (M,) ṡ at the waypoints, path-parameter units per s.
     peaks : (3, 6) largest |velocity|, |acceleration| and |jerk| of the quintics, per joint.
     rounds : slow-down rounds run (0: the sweep's timing was within the limits at once).
     stretch : factor of the final uniform stretch (1.0: none was needed).
@@ -62,6 +70,8 @@ class Timing:
     peaks: np.ndarray
     rounds: int
     stretch: float
+    positions: np.ndarray | None = None
+    source: np.ndarray | None = None
 
     @property
     def duration(self) -> float:
@@ -188,6 +198,8 @@ def time_spline(times, q) -> tuple[np.ndarray, np.ndarray]:
     spline = make_interp_spline(times, q, k=5, bc_type=([(1, zero), (2, zero)], [(1, zero), (2, zero)]), axis=0)
     vel, acc = spline(times, 1), spline(times, 2)
     vel[[0, -1]] = acc[[0, -1]] = 0.0
+    still = np.all(q == q[0], axis=0)          # a locked joint stays exactly put (scipy leaves rounding)
+    vel[:, still] = acc[:, still] = 0.0
     return vel, acc
 
 
@@ -332,6 +344,48 @@ def stretched(times, vel, acc, x, peaks, rounds, vmax, amax, jmax) -> Timing:
     return Timing(times * k, vel / k, acc / k ** 2, np.sqrt(x) / k, peaks.max(axis=1) * scale, rounds, k)
 
 
+def refined_ends(s, q, d2, count: int = END_POINTS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(s, q, source) with ``count`` points inserted in the first and the last segment, on the spline.
+
+    They sit at 3^-count .. 1/3 of the segment from its outer end. The natural cubic spline through
+    the refined points is the same curve (it is still cubic per piece, C2 and natural), so the
+    geometry is unchanged. ``d2`` (N, 6) are the spline's q''(s_i) (:func:`spline_derivatives`).
+    """
+    n = len(s)
+    frac = 3.0 ** -np.arange(count, 0, -1.0)
+    t = np.r_[frac, 1.0 - frac[::-1]]
+    seg = np.r_[np.zeros(count, int), np.full(count, n - 2)]
+    h = (s[seg + 1] - s[seg])[:, None]
+    tt = t[:, None]
+    # the cubic of segment i in terms of its end values and second derivatives
+    new_q = (q[seg] + tt * (q[seg + 1] - q[seg])           # exact for a joint that stands still
+             + h ** 2 / 6.0 * (((1 - tt) ** 3 - (1 - tt)) * d2[seg] + (tt ** 3 - tt) * d2[seg + 1]))
+    new_s = s[seg] + t * h[:, 0]
+    src = np.r_[0, np.full(count, -1), np.arange(1, n - 1), np.full(count, -1), n - 1]
+    all_s = np.r_[s[0], new_s[:count], s[1:-1], new_s[count:], s[-1]]
+    all_q = np.vstack([q[:1], new_q[:count], q[1:-1], new_q[count:], q[-1:]])
+    return all_s, np.ascontiguousarray(all_q), src
+
+
+def rest_to_rest(q, s, speed, vmax, amax, jmax) -> Timing:
+    """Two waypoints: the shortest single quintic from rest to rest (the minimum-jerk profile).
+
+    Its peaks are 15/8 d / T, 10/√3 d / T² and 60 d / T³ for a step d, so T is the largest of
+    what each limit and the path speed need (the sweep has no interior waypoint to accelerate at).
+    """
+    d = np.abs(q[1] - q[0])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        need = np.stack([1.875 * d / vmax, np.sqrt(10.0 / np.sqrt(3.0) * d / amax), np.cbrt(60.0 * d / jmax)])
+    T = max(float(np.nanmax(need)), 1.875 * (s[1] - s[0]) / float(speed[0]))
+    if not (np.isfinite(T) and T > 0):
+        raise ValueError(UNBOUNDED)
+    times = np.array([0.0, T])
+    zero = np.zeros_like(q)
+    x = np.zeros(2)
+    peaks = segment_peaks(times, q, zero, zero)
+    return stretched(times, zero, zero, x, peaks, 0, vmax, amax, jmax)
+
+
 def time_optimal(q, limits: JointLimits, *, s=None, max_path_speed=None, compiled: bool | None = None) -> Timing:
     """The fastest timing of the joint path ``q`` within ``limits``, at rest at both ends.
 
@@ -356,8 +410,19 @@ def time_optimal(q, limits: JointLimits, *, s=None, max_path_speed=None, compile
     """
     q, s, speed = _validated(q, s, max_path_speed)
     vmax, amax, jmax = _limit_arrays(limits)
+    if len(q) == 2:
+        return dataclasses.replace(rest_to_rest(q, s, speed, vmax, amax, jmax), positions=q, source=np.arange(2))
     from .. import jit
-    if jit.use_compiled(True if compiled is None else compiled):
-        from .timing_compiled import time_optimal_compiled
-        return time_optimal_compiled(q, s, speed, vmax, amax, jmax)
-    return _time_optimal_numpy(q, s, speed, vmax, amax, jmax)
+    use = jit.use_compiled(True if compiled is None else compiled)
+    if use:
+        from . import timing_compiled as tc
+        d2 = tc.spline_derivatives(s, q)[1]
+    else:
+        d2 = spline_derivatives(s, q)[1]
+    s, q, source = refined_ends(s, q, d2)
+    speed = np.r_[np.repeat(speed[0], END_POINTS), speed, np.repeat(speed[-1], END_POINTS)]
+    if use:
+        timing = tc.time_optimal_compiled(q, s, speed, vmax, amax, jmax)
+    else:
+        timing = _time_optimal_numpy(q, s, speed, vmax, amax, jmax)
+    return dataclasses.replace(timing, positions=q, source=source)
