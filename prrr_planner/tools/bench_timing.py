@@ -1,0 +1,143 @@
+"""Time-optimal timing (issue 16) on planned joint paths: limits at 1 kHz, duration against toppra, speed.
+
+For r = 3, random 221-point circles (radius 0.175 m) and the demo paths, each is planned with
+``RedundancyPlanner.from_files`` and its joint path (λ fixed, θ along the trajectory points) timed
+by ``core/execution/timing.time_optimal`` under the example joint limits, without a Cartesian
+speed maximum (the joints' box limits alone, the problem toppra solves). Prints per path family
+the largest |v| / v_max and |a| / a_max of the quintics sampled at 1 kHz (and |jerk| / j_max with
+``--jerk``), the duration over toppra's (same spline, 4x grid points, velocity and acceleration
+box limits) and the timing wall time p50 / p95, compiled and numpy.
+
+    OMP_NUM_THREADS=1 python -m prrr_planner.tools.bench_timing --cases 50
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from prrr_planner.core.execution import timing as tm
+from prrr_planner.core.kinematics.limits import parse_joint_limits
+from prrr_planner.core.planner import RedundancyPlanner
+from prrr_planner.resources import default_map, default_robot_yaml
+from prrr_planner.tools.bench_plan import feasible_circles
+from prrr_planner.tools.paths import circle, figure_eight
+
+EXAMPLE_LIMITS = {
+    "prismatic": {"has_velocity_limits": True, "max_velocity": 0.25, "has_acceleration_limits": True,
+                  "max_acceleration": 1.0, "has_jerk_limits": True, "max_jerk": 10.0},
+    "revolute": {"has_velocity_limits": True, "max_velocity": 2.0, "has_acceleration_limits": True,
+                 "max_acceleration": 10.0, "has_jerk_limits": True, "max_jerk": 200.0},
+}
+
+
+def example_limits(names, jerk: bool):
+    data = {}
+    for name in names:
+        entry = dict(EXAMPLE_LIMITS["prismatic" if name.startswith("prismatic") else "revolute"])
+        if not jerk:
+            entry["has_jerk_limits"] = False
+        data[name] = entry
+    return parse_joint_limits(data, names)
+
+
+def demo_paths() -> dict[str, np.ndarray]:
+    turning = circle((0.6, 0.45), 0.1, 200)
+    turning[:, 2] = 0.4 * np.sin(np.linspace(0.0, 2.0 * np.pi, len(turning)))
+    return {"demo circle r 0.15": circle((0.6, 0.45), 0.15, 200),
+            "demo figure-eight": figure_eight((0.6, 0.5), 0.1, 200),
+            "demo turning circle": turning}
+
+
+def joint_path(plan) -> np.ndarray:
+    lam = np.broadcast_to(plan.lambdas, (len(plan.theta), 3))
+    return np.hstack([lam, np.unwrap(plan.theta, axis=0)])
+
+
+def sample_peaks(timing, rate: float = 1000.0) -> np.ndarray:
+    """(3, 6) largest |v|, |a|, |jerk| of the quintics sampled at ``rate`` (scipy-free, coefficients by solve)."""
+    t = np.r_[np.arange(0.0, timing.duration, 1.0 / rate), timing.duration]
+    times, q, v, a = timing.times, timing.positions, timing.velocities, timing.accelerations
+    seg = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2)
+    T = np.diff(times)[seg][:, None]
+    tau = (t - times[seg])[:, None] / T
+    V0, A0, b3, b4, b5 = tm.quintic_coefficients(T, q[seg], v[seg], a[seg], q[seg + 1], v[seg + 1], a[seg + 1])
+    d1 = V0 + tau * (A0 + tau * (3 * b3 + tau * (4 * b4 + tau * 5 * b5)))
+    d2 = A0 + tau * (6 * b3 + tau * (12 * b4 + tau * 20 * b5))
+    d3 = 6 * b3 + tau * (24 * b4 + tau * 60 * b5)
+    return np.stack([np.abs(d1 / T).max(0), np.abs(d2 / T ** 2).max(0), np.abs(d3 / T ** 3).max(0)])
+
+
+def toppra_duration(q, s, lim) -> float:
+    import toppra as ta
+    import toppra.algorithm as algo
+    import toppra.constraint as constraint
+    path = ta.SplineInterpolator(s, q, bc_type="natural")
+    vlim = np.stack([-lim.max_velocity, lim.max_velocity], axis=1)
+    alim = np.stack([-lim.max_acceleration, lim.max_acceleration], axis=1)
+    inst = algo.TOPPRA([constraint.JointVelocityConstraint(vlim), constraint.JointAccelerationConstraint(alim)],
+                       path, gridpoints=np.linspace(0.0, s[-1], 4 * len(s)), parametrizer="ParametrizeConstAccel")
+    return inst.compute_trajectory(0, 0).duration
+
+
+def wall_ms(q, lim, compiled: bool, repeats: int) -> list[float]:
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        tm.time_optimal(q, lim, compiled=compiled)
+        out.append((time.perf_counter() - t0) * 1e3)
+    return out
+
+
+def report(name: str, rows: list[dict]) -> None:
+    share = np.max([r["share"] for r in rows], axis=0)
+    ratio = np.array([r["ratio"] for r in rows])
+    c = np.concatenate([r["compiled"] for r in rows])
+    n = np.concatenate([r["numpy"] for r in rows]) if rows[0]["numpy"] else np.array([np.nan])
+    rounds = [r["rounds"] for r in rows]
+    print(f"{name:22s} {len(rows):3d} paths  max|v|/vmax {share[0]:.4f}  max|a|/amax {share[1]:.4f}  "
+          f"max|j|/jmax {share[2]:.4f}  duration/toppra median {np.median(ratio):.4f} max {ratio.max():.4f}  "
+          f"rounds max {max(rounds)}  compiled p50 {np.percentile(c, 50):.2f} p95 {np.percentile(c, 95):.2f} ms  "
+          f"numpy p50 {np.nanpercentile(n, 50):.0f} ms")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="bench_timing", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--cases", type=int, default=50)
+    ap.add_argument("--seed", type=int, default=16)
+    ap.add_argument("--repeats", type=int, default=20, help="compiled timings per path")
+    ap.add_argument("--numpy-repeats", type=int, default=1, help="numpy reference timings per path (0: none)")
+    ap.add_argument("--jerk", action="store_true", help="apply the example jerk limits too")
+    args = ap.parse_args(argv)
+    planner = RedundancyPlanner.from_files(default_robot_yaml(), default_map(3))
+    names = planner.robot.config.joint_names
+    lim = example_limits(names, args.jerk)
+    print(lim.describe())
+    tm.time_optimal(np.linspace(np.zeros(6), np.ones(6), 5), lim)          # compile (or load the cache)
+    families = {"random circles r 0.175": feasible_circles(planner, args.cases, np.random.default_rng(args.seed))}
+    families.update({k: [v] for k, v in demo_paths().items()})
+    for name, paths in families.items():
+        rows = []
+        for path in paths:
+            plan = planner.plan(path)
+            if not plan.success:
+                print(f"{name}: plan refused ({plan.message})")
+                continue
+            q = joint_path(plan)
+            timing = tm.time_optimal(q, lim)
+            top = np.stack([lim.max_velocity, lim.max_acceleration, lim.max_jerk])
+            rows.append({"share": (sample_peaks(timing) / top).max(axis=1),
+                         "ratio": timing.duration / toppra_duration(q, tm.path_parameter(q), lim),
+                         "rounds": timing.rounds,
+                         "compiled": wall_ms(q, lim, True, args.repeats),
+                         "numpy": wall_ms(q, lim, False, args.numpy_repeats)})
+        if rows:
+            report(name, rows)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
