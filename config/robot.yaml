@@ -42,3 +42,22 @@ robot:
       platform_joint: [0.1, -0.05773502691896258]     # (0.1, -0.1/sqrt(3))
       prismatic_joint: prismatic_3
       revolute_joint: revolute_3
+  # Velocity, acceleration and jerk limits of every joint, named as ros2_control's joint_limits
+  # (m/s, m/s^2, m/s^3 for the rails; rad/s, rad/s^2, rad/s^3 for the revolute joints). Trajectories are
+  # timed to be as fast as these allow and no faster; a joint with no velocity or acceleration limit does
+  # not move (write has_velocity_limits: false to allow it). Example values for the shipped robot: a geared
+  # servo on 0.6 m links (2 rad/s is 1.2 m/s at the elbow, 10 rad/s^2 about 0.6 g there) and ball-screw
+  # rails (0.25 m/s, 1 m/s^2). Override them per robot from the planner's params file (joint_limits.*).
+  joint_limits:
+    prismatic_1: {has_velocity_limits: true, max_velocity: 0.25, has_acceleration_limits: true,
+                  max_acceleration: 1.0, has_jerk_limits: true, max_jerk: 50.0}
+    prismatic_2: {has_velocity_limits: true, max_velocity: 0.25, has_acceleration_limits: true,
+                  max_acceleration: 1.0, has_jerk_limits: true, max_jerk: 50.0}
+    prismatic_3: {has_velocity_limits: true, max_velocity: 0.25, has_acceleration_limits: true,
+                  max_acceleration: 1.0, has_jerk_limits: true, max_jerk: 50.0}
+    revolute_1: {has_velocity_limits: true, max_velocity: 2.0, has_acceleration_limits: true,
+                 max_acceleration: 10.0, has_jerk_limits: true, max_jerk: 1000.0}
+    revolute_2: {has_velocity_limits: true, max_velocity: 2.0, has_acceleration_limits: true,
+                 max_acceleration: 10.0, has_jerk_limits: true, max_jerk: 1000.0}
+    revolute_3: {has_velocity_limits: true, max_velocity: 2.0, has_acceleration_limits: true,
+                 max_acceleration: 10.0, has_jerk_limits: true, max_jerk: 1000.0}

@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from .limits import JointLimits, parse_joint_limits
+
 WORKING_MODES = {"elbow_right": 1.0, "elbow_left": -1.0}
 
 
@@ -30,6 +32,8 @@ class RobotConfig:
     workspace : (2, 2) rows x, y of (min, max), m.  home_pose : (3,) x, y [m], φ [rad].
     prismatic_joints, revolute_joints : joint names.  base_frame : frame id of the base.
     revolute_limits : (min, max) of every θ_i, rad (θ is continuous, not wrapped).
+    motion_limits : velocity, acceleration and jerk limits of every joint (robot.yaml ``joint_limits``,
+        ros2_control's names), or None if the file gives none: then no motion is timed.
     """
 
     base_joints: np.ndarray
@@ -50,6 +54,7 @@ class RobotConfig:
     base_frame: str = "prrr_base"
     name: str = "3PRRR"
     revolute_limits: tuple[float, float] = (-2 * np.pi, 2 * np.pi)
+    motion_limits: JointLimits | None = None
 
     @property
     def rail_directions(self) -> np.ndarray:
@@ -182,6 +187,12 @@ def parse_robot_config(data) -> RobotConfig:
         arr.setflags(write=False)
         return arr
 
+    motion_limits = None
+    if root.get("joint_limits") is not None:
+        try:
+            motion_limits = parse_joint_limits(root["joint_limits"], tuple(names))
+        except ValueError as exc:
+            raise ValueError(f"robot.joint_limits: {exc}") from None
     strokes, links = stacked("s"), stacked("l")
     angles = np.deg2rad(stacked("a"))
     angles.setflags(write=False)
@@ -193,7 +204,7 @@ def parse_robot_config(data) -> RobotConfig:
         redundant_actuators=tuple(k - 1 for k in order), workspace=box, home_pose=home,
         prismatic_joints=tuple(cols["pj"]), revolute_joints=tuple(cols["rj"]),
         base_frame=frame, name=str(root.get("name", "3PRRR")),
-        revolute_limits=(float(limits[0]), float(limits[1])),
+        revolute_limits=(float(limits[0]), float(limits[1])), motion_limits=motion_limits,
     )
 
 
