@@ -20,6 +20,18 @@ def loop_closure(robot, poses, theta, lambdas):
     return (Px - mx) ** 2 + (Py - my) ** 2 - cfg.link2 ** 2
 
 
+def infeasibility(robot, poses, lambdas):
+    """Total reach and stroke violation, shape (N,), m, from the geometry alone (0 exactly where feasible)."""
+    cfg = robot.config
+    joints = robot.platform_joints(poses)
+    gx = cfg.base_joints[:, 0] + lambdas * cfg.rail_directions[:, 0]
+    gy = cfg.base_joints[:, 1] + lambdas * cfg.rail_directions[:, 1]
+    d = np.hypot(joints.px.T - gx, joints.py.T - gy)
+    reach = np.maximum(d - (cfg.link1 + cfg.link2), 0) + np.maximum(np.abs(cfg.link1 - cfg.link2) - d, 0)
+    stroke = np.maximum(lambdas - cfg.stroke_max, 0) + np.maximum(cfg.stroke_min - lambdas, 0)
+    return (reach + stroke).sum(axis=-1)
+
+
 def test_ik_satisfies_loop_closure(robot, rng):
     poses, lam = random_feasible(robot, rng, 2000)
     theta, feasible = robot.inverse_kinematics(poses, lam)
@@ -106,8 +118,9 @@ def test_dexterity_bounded_and_zero_when_infeasible(robot, x, y, phi, l1, l2, l3
     assert 0.0 <= f[0] <= 1.0
     if not feasible[0]:
         assert f[0] == 0.0
-        assert robot.objective(pose, lam)[0] < 0.0
-        assert robot.infeasibility(pose, lam)[0] > 0.0
+        # The penalty is the violation (at least 1e-12, so that it is < 0 on the reach boundary too).
+        violation = infeasibility(robot, pose, lam)[0]
+        assert robot.objective(pose, lam)[0] == pytest.approx(-max(violation, 1e-12), rel=1e-9, abs=1e-15)
     else:
         assert robot.objective(pose, lam)[0] == f[0]
 

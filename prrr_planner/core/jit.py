@@ -12,7 +12,7 @@ numba raises at decoration time when none of them is writable; :func:`jit` then 
 cache (every process compiles again, about 9 s on the project machine) and warns once. If numba
 cannot be imported at all, ``jit.numba`` is None and :func:`jit` returns the plain Python function,
 so importing the core never fails; the planner then uses the numpy reference (see
-``kernels.use_compiled``).
+``use_compiled``).
 """
 
 from __future__ import annotations
@@ -117,9 +117,15 @@ def available() -> bool:
 _warned = False
 
 
-def use_compiled(requested: bool = True) -> bool:
-    """Whether to run the compiled kernels: ``requested`` and available; warns once if not available."""
+def use_compiled(requested: bool | None = True) -> bool:
+    """The one decision whether to run the compiled kernels, for every kernel user.
+
+    ``requested`` True: when numba is available (warns once if it is not); False: never (the numpy
+    reference); None: whenever numba is available, silently (the default of a caller that did not say).
+    """
     global _warned
+    if requested is None:
+        return available()
     if not requested:
         return False
     if available():

@@ -189,12 +189,11 @@ class RedundancyPlanner:
         """
         if not jit.available():
             return 0.0
-        from .execution import motion_check
-        from .kinematics import compiled as kinematics_compiled
+        from .execution import motion_check, reconfiguration
         from .maps import cover
         t0 = time.perf_counter()
         spso_compiled.warm_up()
-        kinematics_compiled.warm_up()
+        reconfiguration.warm_up()
         cover.greedy_cover_dense(np.eye(3, dtype=bool), None, 1)
         motion_check.warm_up()
         return time.perf_counter() - t0

@@ -25,26 +25,28 @@ the C library's (see core/kernels.py).
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from .. import jit
-from ..kinematics.robot import _MIN_DISTANCE, Robot
+from ..kinematics import forward
+from ..kinematics.angles import wrap_angle
+from ..kinematics.criterion import det_a
+from ..kinematics.geometry import kernel_geometry, warm_up_geometry
+from ..kinematics.robot import Robot
 from .motion_check_compiled import (
     _BRANCH,
     _DEXTERITY,
     _FK,
     _LIMITS,
     _MODE,
-    _ROWS,
     _TYPE_TWO,
     _UNREACHABLE,
+    CheckRules,
     _assemble_kernel,
     _check_kernel,
-    _constants,
 )
 from .trajectory import JointTrajectory
 
@@ -82,12 +84,6 @@ class MotionCheck:
         return self.poses[-1]
 
 
-def _use_compiled(compiled: bool | None) -> bool:
-    if compiled is False:
-        return False
-    return jit.use_compiled(True) if compiled else jit.available()
-
-
 def assemble_waypoints(robot: Robot, positions: np.ndarray, start_pose, *,
                        compiled: bool | None = None) -> tuple[np.ndarray, int]:
     """Platform poses of waypoints by forward kinematics, each from the previous one.
@@ -97,72 +93,21 @@ def assemble_waypoints(robot: Robot, positions: np.ndarray, start_pose, *,
     robot : the robot.
     positions : (T, 6) joint positions, λ [m] then θ [rad].
     start_pose : (3,) pose near the first waypoint's, x, y [m], φ [rad].
-    compiled : the compiled kernel (None: when numba is available) or the Python reference.
+    compiled : the compiled kernel or the numpy reference (:func:`~prrr_planner.core.kinematics.forward.
+        assemble_waypoints`), the same poses; None: as :func:`~prrr_planner.core.jit.use_compiled` decides.
 
     Returns
     -------
     poses : (T, 3) poses; rows from the first waypoint that does not assemble on are NaN.
     count : waypoints assembled before the first that did not (T when all did).
     """
-    if _use_compiled(compiled):
-        q = np.ascontiguousarray(np.asarray(positions, dtype=np.float64).reshape(-1, 6))
-        x0 = np.asarray(start_pose, dtype=np.float64).reshape(3)
-        out = np.full((len(q), 3), np.nan)
-        geo, tol = _constants(robot)[:2]
-        count = _assemble_kernel(q, float(x0[0]), float(x0[1]), float(x0[2]), geo, tol, out)
-        return out, int(count)
-    return _assemble_waypoints_python(robot, positions, start_pose)
-
-
-def _assemble_waypoints_python(robot: Robot, positions: np.ndarray, start_pose) -> tuple[np.ndarray, int]:
-    """:func:`assemble_waypoints` in plain Python floats (the reference): a few tens of µs a waypoint."""
-    cfg = robot.config
-    g0x, g0y = cfg.base_joints[:, 0].tolist(), cfg.base_joints[:, 1].tolist()
-    ux, uy = cfg.rail_directions[:, 0].tolist(), cfg.rail_directions[:, 1].tolist()
-    l1, l2sq = cfg.link1.tolist(), (cfg.link2 ** 2).tolist()
-    ppx, ppy = cfg.platform_joints[:, 0].tolist(), cfg.platform_joints[:, 1].tolist()
-    tol = 1e-12 * 2.0 * float(cfg.link2.max())
-    x, y, phi = (float(v) for v in np.asarray(start_pose, dtype=np.float64).reshape(3))
-    q = np.asarray(positions, dtype=np.float64).reshape(-1, 6)
+    if not jit.use_compiled(compiled):
+        return forward.assemble_waypoints(robot.config, positions, start_pose)
+    q = np.ascontiguousarray(np.asarray(positions, dtype=np.float64).reshape(-1, 6))
+    x0 = np.asarray(start_pose, dtype=np.float64).reshape(3)
     out = np.full((len(q), 3), np.nan)
-    for k, row in enumerate(q.tolist()):
-        mx = [g0x[i] + row[i] * ux[i] + l1[i] * math.cos(row[3 + i]) for i in range(3)]
-        my = [g0y[i] + row[i] * uy[i] + l1[i] * math.sin(row[3 + i]) for i in range(3)]
-        converged = False
-        for _ in range(30):
-            c, s = math.cos(phi), math.sin(phi)
-            a = []
-            r = []
-            for i in range(3):
-                rpx, rpy = ppx[i] * c - ppy[i] * s, ppx[i] * s + ppy[i] * c
-                ex, ey = x + rpx - mx[i], y + rpy - my[i]
-                a.append((ex, ey, rpx * ey - rpy * ex))
-                r.append(0.5 * (ex * ex + ey * ey - l2sq[i]))    # Jacobian of r is A
-            if max(abs(r[0]), abs(r[1]), abs(r[2])) < 0.5 * tol:
-                converged = True
-                break
-            (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = a
-            c0, c1, c2 = a11 * a22 - a12 * a21, a12 * a20 - a10 * a22, a10 * a21 - a11 * a20
-            det = a00 * c0 + a01 * c1 + a02 * c2
-            if not abs(det) > 1e-300 or not math.isfinite(det):
-                break
-            # x -= A⁻¹ r by Cramer's rule (adjugate columns).
-            dx = (c0 * r[0] + (a02 * a21 - a01 * a22) * r[1] + (a01 * a12 - a02 * a11) * r[2]) / det
-            dy = (c1 * r[0] + (a00 * a22 - a02 * a20) * r[1] + (a02 * a10 - a00 * a12) * r[2]) / det
-            dp = (c2 * r[0] + (a01 * a20 - a00 * a21) * r[1] + (a00 * a11 - a01 * a10) * r[2]) / det
-            x, y, phi = x - dx, y - dy, phi - dp
-        if not converged:
-            return out, k
-        out[k] = x, y, phi
-    return out, len(q)
-
-
-def _det_a(st) -> np.ndarray:
-    """The determinant of A per configuration from a chain state (rows e_i, (R p_i) × e_i), shape (...)."""
-    a0, a1 = st.ex, st.ey
-    a2 = st.rpx * a1 - st.rpy * a0
-    return (a0[0] * (a1[1] * a2[2] - a2[1] * a1[2]) - a1[0] * (a0[1] * a2[2] - a2[1] * a0[2])
-            + a2[0] * (a0[1] * a1[2] - a1[1] * a0[2]))
+    count = _assemble_kernel(q, float(x0[0]), float(x0[1]), float(x0[2]), kernel_geometry(robot), out)
+    return out, int(count)
 
 
 def check_motion(robot: Robot, trajectory: JointTrajectory, *, start_pose, min_dexterity: float,
@@ -177,10 +122,11 @@ def check_motion(robot: Robot, trajectory: JointTrajectory, *, start_pose, min_d
     start_pose : (3,) platform pose at the first waypoint, x, y [m], φ [rad].
     min_dexterity : lowest dexterity allowed anywhere along the motion.
     substeps : samples per segment between waypoints (1 = the waypoints only).
-    compiled : the compiled kernels (None: when numba is available) or the numpy reference; the
-        same result.
+    compiled : the compiled kernels or the numpy reference, the same result; None: as
+        :func:`~prrr_planner.core.jit.use_compiled` decides (when numba is available).
     """
-    if len(trajectory.times) > 1 and _use_compiled(compiled):
+    compiled = jit.use_compiled(compiled)
+    if len(trajectory.times) > 1 and compiled:
         return _check_motion_compiled(robot, trajectory, start_pose, min_dexterity, substeps)
     T = len(trajectory.times)
     nan = np.full((T, 3), np.nan)
@@ -238,9 +184,7 @@ def _check_segments(robot: Robot, trajectory: JointTrajectory, waypoint_poses: n
     L = robot.config.characteristic_length
 
     def refuse(i: int, what: str) -> _Part:
-        k = int(seg[i]) + (1 if s[i] == 1.0 else 0)
-        where = f"at t = {times[i]:.4f} s (waypoint {k}" + ("" if s[i] in (0.0, 1.0) else f" + {s[i]:.2f}") + ")"
-        return _Part(False, f"{what} {where}", float("nan"), det_ref, len(times))
+        return _Part(False, f"{what} {_where(times[i], seg[i], s[i])}", float("nan"), det_ref, len(times))
 
     if not fk.converged.all():
         return refuse(int(np.argmin(fk.converged)), "the motion cannot be assembled (forward kinematics fails)")
@@ -254,10 +198,10 @@ def _check_segments(robot: Robot, trajectory: JointTrajectory, waypoint_poses: n
     theta, feasible = robot.ik_from_state(st)
     if not feasible.all():
         return refuse(int(np.argmin(feasible)), "a configuration is unreachable")
-    mode = np.abs(np.angle(np.exp(1j * (theta - joints[:, 3:])))).max(axis=1) > _MODE_TOLERANCE
+    mode = np.abs(wrap_angle(theta - joints[:, 3:])).max(axis=1) > _MODE_TOLERANCE
     if mode.any():
         return refuse(int(np.argmax(mode)), "the motion leaves the working mode (a type-one singularity)")
-    det = _det_a(st)
+    det = det_a(st)
     ref = np.sign(det[0]) if det_ref is None else det_ref
     flip = np.sign(det) != ref
     if flip.any() or ref == 0:
@@ -293,6 +237,13 @@ _REASONS = {_FK: "the motion cannot be assembled (forward kinematics fails)",
             _TYPE_TWO: "the motion crosses a type-two singularity (det A changes sign)"}
 
 
+def _rules(robot: Robot, substeps: int, min_dexterity: float) -> CheckRules:
+    n = max(int(substeps), 1)
+    lower, upper = robot.config.joint_limits()
+    return CheckRules(n, max(_CHUNK_SAMPLES // n, 1), float(min_dexterity), BRANCH_TOLERANCE, _MODE_TOLERANCE,
+                      tuple(float(v) for v in lower), tuple(float(v) for v in upper))
+
+
 def _check_motion_compiled(robot: Robot, trajectory: JointTrajectory, start_pose, min_dexterity: float,
                            substeps: int) -> MotionCheck:
     """:func:`check_motion` by the kernels (T ≥ 2); the same result as the numpy reference."""
@@ -300,48 +251,50 @@ def _check_motion_compiled(robot: Robot, trajectory: JointTrajectory, start_pose
     positions = np.ascontiguousarray(trajectory.positions, dtype=np.float64)
     T = len(times)
     nan = np.full((T, 3), np.nan)
-    geo, tol, lower, upper, mode_sign, length = _constants(robot)
     if trajectory.poses is not None:
         waypoint_poses = np.asarray(trajectory.poses, dtype=np.float64)
     else:
-        waypoint_poses = np.full((T, 3), np.nan)
-        x0 = np.asarray(start_pose, dtype=np.float64).reshape(3)
-        count = _assemble_kernel(positions, float(x0[0]), float(x0[1]), float(x0[2]), geo, tol, waypoint_poses)
+        waypoint_poses, count = assemble_waypoints(robot, positions, start_pose, compiled=True)
         if count < T:
             return MotionCheck(False, f"waypoint {count} cannot be assembled (forward kinematics from the "
                                       "previous waypoint does not converge)", nan, float("nan"), int(count))
     hermite = trajectory.velocities is not None
     velocities = np.ascontiguousarray(trajectory.velocities, dtype=np.float64) if hermite else positions
-    n = max(int(substeps), 1)
-    code, t, seg, s, value, joint, lowest, samples = _check_kernel(
-        times, positions, velocities, hermite, np.ascontiguousarray(waypoint_poses), n, max(_CHUNK_SAMPLES // n, 1),
-        float(min_dexterity), geo, tol, mode_sign, length, lower, upper, BRANCH_TOLERANCE, _MODE_TOLERANCE,
-        _MIN_DISTANCE ** 2)
-    cfg = robot.config
-    if code == 0:
-        return MotionCheck(True, "", waypoint_poses, float(lowest), int(samples))
+    rules = _rules(robot, substeps, min_dexterity)
+    out = _check_kernel(times, positions, velocities, hermite, np.ascontiguousarray(waypoint_poses),
+                        kernel_geometry(robot), rules)
+    if out.code == 0:
+        return MotionCheck(True, "", waypoint_poses, float(out.lowest), int(out.samples))
+    return MotionCheck(False, f"{_reason(robot, out, rules)} {_where(out.t, out.seg, out.s)}", nan, float("nan"),
+                       int(out.samples))
+
+
+def _where(t: float, seg: int, s: float) -> str:
+    """Where a sample lies: time and waypoint (+ fraction of the segment)."""
     k = int(seg) + (1 if s == 1.0 else 0)
-    where = f"at t = {t:.4f} s (waypoint {k}" + ("" if s in (0.0, 1.0) else f" + {s:.2f}") + ")"
-    if code == _DEXTERITY:
-        what = f"dexterity {value:.4f} is below the minimum {min_dexterity:.4f}"
-    elif code == _LIMITS:
-        what = (f"{cfg.joint_names[joint]} = {value:.4f} leaves its limits "
-                f"[{lower[joint]:.4f}, {upper[joint]:.4f}]")
-    else:
-        what = _REASONS[int(code)]
-    return MotionCheck(False, f"{what} {where}", nan, float("nan"), int(samples))
+    return f"at t = {t:.4f} s (waypoint {k}" + ("" if s in (0.0, 1.0) else f" + {s:.2f}") + ")"
+
+
+def _reason(robot: Robot, out, rules: CheckRules) -> str:
+    """Why the kernel refused (its Refusal ``out``), as the reference words it."""
+    if out.code == _DEXTERITY:
+        return f"dexterity {out.value:.4f} is below the minimum {rules.min_dexterity:.4f}"
+    if out.code == _LIMITS:
+        j = int(out.joint)
+        return (f"{robot.config.joint_names[j]} = {out.value:.4f} leaves its limits "
+                f"[{rules.lower[j]:.4f}, {rules.upper[j]:.4f}]")
+    return _REASONS[int(out.code)]
 
 
 def warm_up() -> float:
     """Compile (first start) or load from the cache the motion-check kernels; seconds it took (0 without numba)."""
-    if not _use_compiled(None):
+    if not jit.available():
         return 0.0
     t0 = time.perf_counter()
     q = np.zeros((2, 6))
-    geo = np.zeros((_ROWS, 3))
-    out = np.full((2, 3), np.nan)
-    _assemble_kernel(q, 0.0, 0.0, 0.0, geo, 1e-12, out)
+    geo = warm_up_geometry()
+    _assemble_kernel(q, 0.0, 0.0, 0.0, geo, np.full((2, 3), np.nan))
+    rules = CheckRules(2, 2, 0.0, BRANCH_TOLERANCE, _MODE_TOLERANCE, (-1.0,) * 6, (1.0,) * 6)
     for hermite in (True, False):
-        _check_kernel(np.array([0.0, 1.0]), q, q, hermite, np.zeros((2, 3)), 2, 2, 0.0, geo, 1e-12, 1.0, 1.0,
-                      np.full(6, -1.0), np.full(6, 1.0), BRANCH_TOLERANCE, _MODE_TOLERANCE, _MIN_DISTANCE ** 2)
+        _check_kernel(np.array([0.0, 1.0]), q, q, hermite, np.zeros((2, 3)), geo, rules)
     return time.perf_counter() - t0

@@ -30,7 +30,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import jit
-from ..kinematics import compiled as kinematics_compiled
+from ..jit import jit as compiled_function
+from ..kinematics.angles import wrap_angle
+from ..kinematics.compiled import objective, platform_joint
+from ..kinematics.geometry import kernel_geometry, warm_up_geometry
 from ..kinematics.robot import Robot
 
 _STEP = 0.1              # RRT extension step in the metric (x, y, L·φ, λ), m
@@ -71,10 +74,7 @@ class _Edges:
         self.robot, self.side, self.floor, self.spacing = robot, float(side), float(min_dexterity), float(spacing)
         self.weights = np.array([1.0, 1.0, robot.config.characteristic_length, 1.0, 1.0, 1.0])
         self.compiled = compiled
-        if compiled:
-            self.geo, self.scal = kinematics_compiled.geometry(robot, side)
-            pj = robot.config.platform_joints
-            self.pj = tuple(float(v) for v in np.r_[pj[:, 0], pj[:, 1]])
+        self.geo = kernel_geometry(robot)
 
     def steps(self, a: np.ndarray, b: np.ndarray) -> int:
         """Steps of a ↦ b so that each is ≤ spacing in (x, y, L·φ) and in λ (at least 1)."""
@@ -100,7 +100,7 @@ class _Edges:
         """(safe leading samples, steps n) of the segment a ↦ b; n + 1 safe samples: all of it."""
         n = self.steps(a, b) if n is None else n
         if self.compiled:
-            return kinematics_compiled.segment_prefix(a, b, n, self.geo, self.scal, self.pj, self.floor), n
+            return int(_segment_prefix(a, b, n, self.geo, self.side, self.floor)), n
         ok = self.safe(self.samples(a, b, n))
         return (n + 1 if ok.all() else int(np.argmin(ok))), n
 
@@ -151,7 +151,7 @@ def _refused(message: str, t0: float, search_s: float = 0.0, nodes: int = 0) -> 
 
 def search(robot: Robot, start_pose, start_lambdas, goal_pose, goal_lambdas, *, spacing: float,
            min_dexterity: float, time_budget: float = 0.05, rng=None, max_iterations: int | None = None,
-           compiled: bool = True) -> Reconfiguration:
+           compiled: bool | None = None) -> Reconfiguration:
     """A safe motion from (start pose, start λ) to (goal pose, goal λ), or why there is none.
 
     Parameters
@@ -165,7 +165,8 @@ def search(robot: Robot, start_pose, start_lambdas, goal_pose, goal_lambdas, *, 
     rng : seed or ``numpy.random.Generator`` of the RRT's samples.
     max_iterations : RRT iterations at most (None: the time budget alone); a seeded search that
         ends by this rule, not by the clock, is reproducible on any machine.
-    compiled : check edges with the compiled kernel when numba is available.
+    compiled : check edges with the compiled kernel (None: when numba is available, see
+        :func:`~prrr_planner.core.jit.use_compiled`) or with numpy; the same verdicts.
 
     Returns
     -------
@@ -177,7 +178,7 @@ def search(robot: Robot, start_pose, start_lambdas, goal_pose, goal_lambdas, *, 
         raise ValueError(f"spacing must be > 0 m, got {spacing!r}")
     p0, p1 = np.asarray(start_pose, float).reshape(3), np.asarray(goal_pose, float).reshape(3).copy()
     l0, l1 = np.asarray(start_lambdas, float).reshape(3), np.asarray(goal_lambdas, float).reshape(3)
-    p1[2] = p0[2] + np.angle(np.exp(1j * (p1[2] - p0[2])))          # turn the short way
+    p1[2] = p0[2] + wrap_angle(p1[2] - p0[2])                        # turn the short way
     a, b = np.r_[p0, l0], np.r_[p1, l1]
     side = float(robot.singularity_side(p0[None], l0)[0])
     edges = _Edges(robot, side, min_dexterity, spacing, jit.use_compiled(compiled))
@@ -308,3 +309,32 @@ def _shortcut(edges: _Edges, path: list[np.ndarray], deadline: float) -> list[np
         out.append(path[j])
         i = j
     return out
+
+
+# -- the compiled edge check ---------------------------------------------------------------------------------
+@compiled_function
+def _segment_prefix(a, b, n, geo, side, floor):
+    """Leading samples a + (b - a)·k/n, k = 0..n, of a segment in (x, y, φ, λ₁, λ₂, λ₃) that are safe.
+
+    Safe: feasible, on the side ``side`` of det A (when not 0) and criterion ≥ ``floor`` and > 0, as
+    :meth:`_Edges.safe`. Returns the count of safe samples before the first unsafe one (n + 1: all).
+    """
+    inv = 1.0 / n
+    ch = geo.chains
+    for k in range(n + 1):
+        t = k * inv
+        x = a[0] + t * (b[0] - a[0])
+        y = a[1] + t * (b[1] - a[1])
+        phi = a[2] + t * (b[2] - a[2])
+        lam = (a[3] + t * (b[3] - a[3]), a[4] + t * (b[4] - a[4]), a[5] + t * (b[5] - a[5]))
+        c, s = math.cos(phi), math.sin(phi)
+        pt = (platform_joint(ch[0], x, y, c, s), platform_joint(ch[1], x, y, c, s), platform_joint(ch[2], x, y, c, s))
+        f = objective(lam, pt, geo, side)
+        if not (f >= floor and f > 0.0):
+            return k
+    return n + 1
+
+
+def warm_up() -> None:
+    """Compile (first start) or load from the cache the edge check's kernel."""
+    _segment_prefix(np.zeros(6), np.ones(6), 2, warm_up_geometry(), 0.0, 0.0)

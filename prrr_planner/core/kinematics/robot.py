@@ -15,21 +15,19 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
+from . import criterion, forward
 from .config import RobotConfig, load_robot_config
+from .forward import FK_MAX_ITERATIONS, FKBatch, FKSolution
 
-# Rows of A other than k, in cyclic order: a_{k+1} × a_{k+2} is column k of adj(A).
-_NEXT = np.array([1, 2, 0])
-_AFTER = np.array([2, 0, 1])
 # Distances below this are a degenerate chain (P_i on G_i): atan2 has no direction there.
-_MIN_DISTANCE = 1e-12
+MIN_DISTANCE = 1e-12
 # An infeasible pair always gets a strictly negative objective, even on the reach boundary.
-_MIN_PENALTY = 1e-12
+MIN_PENALTY = 1e-12
 
 
 class IKSolution(NamedTuple):
@@ -60,47 +58,6 @@ class Jacobians(NamedTuple):
 
     A: np.ndarray
     B: np.ndarray
-
-
-@dataclass(frozen=True)
-class FKSolution:
-    """Result of the forward kinematics.
-
-    Attributes
-    ----------
-    pose : ndarray, shape (3,)
-        (x [m], y [m], φ [rad]); the last Newton iterate if not converged.
-    converged : bool
-        The loop-closure residual fell below the tolerance.
-    iterations : int
-        Newton steps taken.
-    residual : float
-        Largest |‖P_i - M_i‖ - l_i2| at ``pose``, m.
-    """
-
-    pose: np.ndarray
-    converged: bool
-    iterations: int
-    residual: float
-
-
-@dataclass(frozen=True)
-class FKBatch:
-    """Result of :meth:`Robot.forward_kinematics_batch`.
-
-    Attributes
-    ----------
-    poses : ndarray, shape (N, 3)
-        (x [m], y [m], φ [rad]) per sample; the last Newton iterate where not converged.
-    converged : ndarray of bool, shape (N,)
-        The loop-closure residual fell below the tolerance.
-    residual : ndarray, shape (N,)
-        Largest |‖P_i - M_i‖² - l_i2²| per sample, m².
-    """
-
-    poses: np.ndarray
-    converged: np.ndarray
-    residual: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -246,7 +203,7 @@ class Robot:
         dx = joints.px - (col["g0x"] + lam * col["ux"])
         dy = joints.py - (col["g0y"] + lam * col["uy"])
         d2 = dx * dx + dy * dy
-        inv = 1.0 / np.maximum(d2, _MIN_DISTANCE ** 2)
+        inv = 1.0 / np.maximum(d2, MIN_DISTANCE ** 2)
         kk = (col["l1sq_minus_l2sq"] + d2) * (0.5 * inv)
         h2 = col["l1sq"] * inv - kk * kk        # (l1 sin γ / |d|)²; >= 0 exactly when the chain reaches
         sh = np.sqrt(np.maximum(h2, 0.0))
@@ -256,7 +213,7 @@ class Robot:
         w = 1.0 - kk
         ex = w * dx - sh * dy
         ey = w * dy + sh * dx
-        ok = (h2 >= 0.0) & (d2 > _MIN_DISTANCE ** 2) & ((lam >= col["stroke_min"]) & (lam <= col["stroke_max"]))
+        ok = (h2 >= 0.0) & (d2 > MIN_DISTANCE ** 2) & ((lam >= col["stroke_min"]) & (lam <= col["stroke_max"]))
         return ChainState(dx, dy, d2, ex, ey, joints.rpx, joints.rpy, sh * d2, lam, ok.all(axis=0))
 
     @property
@@ -321,31 +278,10 @@ class Robot:
     def dexterity_and_det_from_state(self, st: ChainState) -> tuple[np.ndarray, np.ndarray]:
         """(1/κ(J_h), det M) for a :class:`ChainState`, each shape (...); f = 0 where infeasible or singular.
 
-        det M = (b₀b₁b₂)² det A / L has the sign of det A wherever no chain is at a type-one
-        singularity (b_i ≠ 0), and is 0 where one is (f is 0 there too): its sign tells on which side
-        of the type-two singularities det A = 0 a configuration lies.
-
-        κ(J_h) = κ(J_h⁻¹) with J_h⁻¹ = B⁻¹ A D⁻¹, D = diag(1, 1, L), and κ is scale
-        free, so M = diag(β) A D⁻¹ with β_i = Π_{k≠i} b_k (= b₀b₁b₂ J_h⁻¹) has the same condition
-        number and needs neither an inverse nor a division by b_i, which vanishes at type-one
-        singularities. The eigenvalues of MᵀM solve x³ - c₂x² + c₁x - c₀ with c₂ = ‖M‖²_F,
-        c₁ = ‖adj M‖²_F (the squared cross products of its rows) and c₀ = det(M)².
+        See :func:`~prrr_planner.core.kinematics.criterion.dexterity_and_det` (the sign of det M is that
+        of det A away from type-one singularities).
         """
-        a0, a1 = st.ex, st.ey
-        a2 = st.rpx * a1 - st.rpy * a0                    # rows of A, chain first
-        b = st.b
-        n, m = _NEXT, _AFTER
-        beta = b[n] * b[m]
-        r0, r1 = beta * a0, beta * a1
-        r2 = beta * a2 * (1.0 / self.config.characteristic_length)
-        c2 = (r0 * r0 + r1 * r1 + r2 * r2).sum(axis=0)
-        r0n, r0m, r1n, r1m, r2n, r2m = r0[n], r0[m], r1[n], r1[m], r2[n], r2[m]
-        x = r1n * r2m - r2n * r1m                          # row i+1 × row i+2: cofactors of M
-        y = r2n * r0m - r0n * r2m
-        z = r0n * r1m - r1n * r0m
-        c1 = (x * x + y * y + z * z).sum(axis=0)
-        det = r0[0] * x[0] + r1[0] * y[0] + r2[0] * z[0]
-        return _inverse_condition_number(c2, c1, det * det, st.feasible), det
+        return criterion.dexterity_and_det(st, self.config.characteristic_length)
 
     def dexterity_from_state(self, st: ChainState) -> np.ndarray:
         """1/κ(J_h) for a :class:`ChainState`, 0 where infeasible or singular; shape (...).
@@ -366,11 +302,6 @@ class Robot:
              + np.maximum(st.lam - col["stroke_max"], 0.0) + np.maximum(col["stroke_min"] - st.lam, 0.0))
         return np.nan_to_num(v, nan=1e3).sum(axis=0)
 
-    def infeasibility(self, poses, lambdas) -> np.ndarray:
-        """Total reach and stroke violation, shape (N,), m; 0 exactly where feasible."""
-        st = self.state(poses, lambdas)
-        return np.where(st.feasible, 0.0, np.maximum(self._violation(st), _MIN_PENALTY))
-
     def objective_from_state(self, st: ChainState, side: float = 0.0) -> np.ndarray:
         """Criterion the optimizer maximises: f where feasible, minus the violation [m] elsewhere.
 
@@ -387,10 +318,10 @@ class Robot:
         if side != 0.0:
             wrong = st.feasible & ~(det * side > 0.0)
             if wrong.any():
-                f = np.where(wrong, -(f + _MIN_PENALTY), f)
+                f = np.where(wrong, -(f + MIN_PENALTY), f)
         if st.feasible.all():
             return f
-        return np.where(st.feasible, f, -np.maximum(self._violation(st), _MIN_PENALTY))
+        return np.where(st.feasible, f, -np.maximum(self._violation(st), MIN_PENALTY))
 
     def objective(self, poses, lambdas, side: float = 0.0) -> np.ndarray:
         """:meth:`objective_from_state` for poses ``(N, 3)`` and λ ``(N, 3)`` or ``(3,)``."""
@@ -408,40 +339,14 @@ class Robot:
         return np.where(st.feasible & (f > 0), np.sign(det), 0.0)
 
     def forward_kinematics(self, theta, lambdas, initial_pose, *, tol: float = 1e-12,
-                           max_iterations: int = 50) -> FKSolution:
+                           max_iterations: int = FK_MAX_ITERATIONS) -> FKSolution:
         """Platform pose for active angles θ (3,) rad and λ (3,) m, by Newton from a nearby pose.
 
-        Solves ‖P_i(x) - M_i‖² = l_i2² for x = (x, y, φ). The Jacobian of the residual is 2A, so
-        each step is one 3×3 solve; Newton converges quadratically away from singularities.
+        :func:`~prrr_planner.core.kinematics.forward.forward_kinematics` (the batch of one); ``tol`` bounds
+        |‖P_i - M_i‖ - l_i2| in m.
         """
-        th = np.asarray(theta, dtype=np.float64).reshape(-1)
-        lam = np.asarray(lambdas, dtype=np.float64).reshape(-1)
-        x = np.asarray(initial_pose, dtype=np.float64).reshape(-1).copy()
-        if th.shape != (3,) or lam.shape != (3,) or x.shape != (3,):
-            raise ValueError("forward_kinematics needs theta (3,), lambdas (3,) and initial_pose (3,)")
-        cfg = self.config
-        gx = cfg.base_joints[:, 0] + lam * cfg.rail_directions[:, 0]
-        gy = cfg.base_joints[:, 1] + lam * cfg.rail_directions[:, 1]
-        mx, my = gx + cfg.link1 * np.cos(th), gy + cfg.link1 * np.sin(th)
-        residual = math.inf
-        for it in range(max_iterations + 1):
-            pj = self.platform_joints(x)
-            Px, Py, rpx, rpy = pj.px[:, 0], pj.py[:, 0], pj.rpx[:, 0], pj.rpy[:, 0]
-            ex, ey = Px - mx, Py - my
-            dist = np.hypot(ex, ey)
-            residual = float(np.max(np.abs(dist - cfg.link2)))
-            if not np.isfinite(residual):
-                break
-            if residual < tol:
-                return FKSolution(x, True, it, residual)
-            if it == max_iterations:
-                break
-            jac = 2.0 * np.stack([ex, ey, rpx * ey - rpy * ex], axis=-1)
-            try:
-                x = x - np.linalg.solve(jac, ex * ex + ey * ey - cfg.link2 ** 2)
-            except np.linalg.LinAlgError:
-                break
-        return FKSolution(x, False, it, residual)
+        return forward.forward_kinematics(self.config, theta, lambdas, initial_pose, tol=tol,
+                                          max_iterations=max_iterations)
 
     def linkage(self, poses, lambdas, theta) -> Linkage:
         """G_i, M_i and P_i for poses ``(N, 3)``, λ ``(N, 3)`` or ``(3,)`` and θ ``(N, 3)`` rad.
@@ -459,7 +364,7 @@ class Robot:
         return Linkage(g, m, np.stack([joints.px.T, joints.py.T], axis=-1))
 
     def forward_kinematics_batch(self, theta, lambdas, guess, *, tol: float = 1e-12,
-                                 max_iterations: int = 30) -> FKBatch:
+                                 max_iterations: int = FK_MAX_ITERATIONS) -> FKBatch:
         """:meth:`forward_kinematics` for N configurations at once, each from its own initial pose.
 
         Parameters
@@ -468,52 +373,8 @@ class Robot:
         guess : (N, 3) initial poses; Newton converges to the assembly nearest each one, so a guess
             on the intended branch (e.g. the neighbouring waypoint's pose) keeps the branch.
         """
-        th = np.asarray(theta, dtype=np.float64).reshape(-1, 3)
-        lam = np.asarray(lambdas, dtype=np.float64).reshape(-1, 3)
-        x = np.array(guess, dtype=np.float64).reshape(-1, 3)
-        cfg = self.config
-        gx = cfg.base_joints[:, 0] + lam * cfg.rail_directions[:, 0]
-        gy = cfg.base_joints[:, 1] + lam * cfg.rail_directions[:, 1]
-        mx, my = gx + cfg.link1 * np.cos(th), gy + cfg.link1 * np.sin(th)       # (N, 3), chain last
-        l2sq = cfg.link2 ** 2
-        px, py = cfg.platform_joints[:, 0], cfg.platform_joints[:, 1]
-        tol = tol * 2.0 * cfg.link2.max()                  # |d² - l²| ≈ 2 l |d - l|
-        active = np.arange(len(x))
-        residual = np.full(len(x), np.inf)
-        converged = np.zeros(len(x), dtype=bool)
-        for _ in range(max_iterations + 1):
-            xa = x[active]
-            c, s = np.cos(xa[:, 2:3]), np.sin(xa[:, 2:3])
-            rpx, rpy = px * c - py * s, px * s + py * c
-            ex, ey = xa[:, 0:1] + rpx - mx[active], xa[:, 1:2] + rpy - my[active]
-            res = 0.5 * (ex * ex + ey * ey - l2sq)         # its Jacobian is A (rows e_i, (R p_i) × e_i)
-            worst = 2.0 * np.abs(res).max(axis=1)
-            residual[active] = worst
-            done = worst < tol
-            converged[active[done]] = True
-            keep = ~done & np.isfinite(worst)
-            if not keep.any():
-                break
-            active = active[keep]
-            a0, a1 = ex[keep], ey[keep]
-            a2 = rpx[keep] * a1 - rpy[keep] * a0
-            r = res[keep]
-            # x -= A⁻¹ r with the adjugate: columns of A⁻¹ are cross products of A's rows over det A.
-            c0 = a1[:, 1] * a2[:, 2] - a2[:, 1] * a1[:, 2], a2[:, 1] * a0[:, 2] - a0[:, 1] * a2[:, 2], \
-                a0[:, 1] * a1[:, 2] - a1[:, 1] * a0[:, 2]
-            c1 = a1[:, 2] * a2[:, 0] - a2[:, 2] * a1[:, 0], a2[:, 2] * a0[:, 0] - a0[:, 2] * a2[:, 0], \
-                a0[:, 2] * a1[:, 0] - a1[:, 2] * a0[:, 0]
-            c2 = a1[:, 0] * a2[:, 1] - a2[:, 0] * a1[:, 1], a2[:, 0] * a0[:, 1] - a0[:, 0] * a2[:, 1], \
-                a0[:, 0] * a1[:, 1] - a1[:, 0] * a0[:, 1]
-            det = a0[:, 0] * c0[0] + a1[:, 0] * c0[1] + a2[:, 0] * c0[2]
-            ok = np.abs(det) > 1e-300
-            inv = 1.0 / np.where(ok, det, 1.0)
-            step = np.column_stack([(c0[0] * r[:, 0] + c1[0] * r[:, 1] + c2[0] * r[:, 2]),
-                                    (c0[1] * r[:, 0] + c1[1] * r[:, 1] + c2[1] * r[:, 2]),
-                                    (c0[2] * r[:, 0] + c1[2] * r[:, 1] + c2[2] * r[:, 2])]) * inv[:, None]
-            x[active[ok]] -= step[ok]
-            active = active[ok]
-        return FKBatch(x, converged, residual)
+        return forward.forward_kinematics_batch(self.config, theta, lambdas, guess, tol=tol,
+                                                max_iterations=max_iterations)
 
     # -- identity -----------------------------------------------------------------------------
     def geometry_hash(self) -> str:
@@ -528,28 +389,3 @@ class Robot:
         }
         text = json.dumps(payload, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()
-
-
-def _inverse_condition_number(c2, c1, c0, feasible) -> np.ndarray:
-    """sqrt(λ_min/λ_max) from the characteristic polynomial x³ - c₂x² + c₁x - c₀ of MᵀM; shape (...).
-
-    The largest root comes from the trigonometric formula; the smallest as c₀/(λ_max λ_mid), which
-    stays accurate near a singularity where subtracting roots would not.
-    """
-    tiny = 1e-300                                          # guards 0/0 without np.errstate (hot path)
-    usable = c2 > 1e-100                                   # J' = 0 (or nearly): no direction at all
-    s = 1.0 / np.where(usable, c2, 1.0)                    # normalise so that c₂ = 1
-    c1 = c1 * (s * s)
-    c0 = c0 * (s * s * s)
-    # Depressed cubic t³ + Pt + Q with x = 1/3 + t: P = c₁ - 1/3 ≤ 0.
-    rr = np.sqrt(np.maximum((1.0 / 3.0 - c1) * (1.0 / 3.0), 0.0))
-    q = c1 * (1.0 / 3.0) - c0 - 2.0 / 27.0
-    arg = np.minimum(np.maximum(-q / np.maximum(2.0 * rr * rr * rr, tiny), -1.0), 1.0)
-    lam_max = 1.0 / 3.0 + 2.0 * rr * np.cos(np.arccos(arg) * (1.0 / 3.0))
-    p = c0 / lam_max                                       # λ_mid · λ_min (λ_max ≥ 1/3)
-    total = (c1 - p) / lam_max                             # λ_mid + λ_min
-    lam_mid = 0.5 * (total + np.sqrt(np.maximum(total * total - 4.0 * p, 0.0)))
-    # λ_min ≤ λ_mid always; the clamp matters where both are at rounding level.
-    lam_min = np.minimum(p / np.maximum(lam_mid, tiny), lam_mid)
-    ratio = np.sqrt(np.minimum(np.maximum(lam_min / lam_max, 0.0), 1.0))
-    return np.where(feasible & usable & np.isfinite(ratio), ratio, 0.0)

@@ -13,9 +13,9 @@ import time
 import numpy as np
 
 from ..jit import jit, objmode
-from ..kinematics.compiled import geometry, point_arrays
+from ..kinematics.geometry import check_side, kernel_geometry, warm_up_geometry
 from ..kinematics.robot import Robot
-from .fitness_compiled import _fitness_early, _fitness_full
+from .fitness_compiled import _fitness_early, _fitness_full, point_arrays
 from .spso import C, SPSOResult, W, check_arguments
 
 # Stop codes of _spso_kernel.
@@ -112,7 +112,7 @@ def _now():
 
 @jit
 def _spso_kernel(rng, lo, hi, size, budget, has_target, target, time_budget, start, stagnation, stagnation_tol,
-                 p_link, early, coef, free, geo, scal, px, py, rpx, rpy):
+                 p_link, early, coef, free, geo, side, px, py, rpx, rpy):
     """SPSO-2011 over the path objective; returns (x, value, evaluations, iterations, reached, stop code).
 
     ``budget`` is the FE budget (int64 max for none); ``time_budget`` < 0 and ``stagnation`` < 0
@@ -131,7 +131,7 @@ def _spso_kernel(rng, lo, hi, size, budget, has_target, target, time_budget, sta
     values = np.empty(size)
     cost = np.empty(size, dtype=np.int64)
     score = np.empty(K)
-    _fitness_full(x, size, free, geo, scal, px, py, rpx, rpy, values, cost, score)
+    _fitness_full(x, size, free, geo, side, px, py, rpx, rpy, values, cost, score)
     # The initial evaluations count; if the budget is smaller than the swarm, keep what fits.
     n = 0
     spent = 0
@@ -179,9 +179,9 @@ def _spso_kernel(rng, lo, hi, size, budget, has_target, target, time_budget, sta
         _move(rng, x, v, p, g, n, coef, direction, u, offset)
         _confine(x, v, lo, hi, n)
         if early:
-            _fitness_early(x, n, free, geo, scal, px, py, rpx, rpy, pf, values, cost, score, order, seen, acc)
+            _fitness_early(x, n, free, geo, side, px, py, rpx, rpy, pf, values, cost, score, order, seen, acc)
         else:
-            _fitness_full(x, n, free, geo, scal, px, py, rpx, rpy, values, cost, score)
+            _fitness_full(x, n, free, geo, side, px, py, rpx, rpy, values, cost, score)
         # accept: count FEs in particle order, stop counting past the budget or after a target hit.
         spent = evaluations
         last = -1
@@ -241,13 +241,13 @@ def optimize_path(robot: Robot, points, *, early: bool, swarm_size: int = 40, ma
                                            time_budget, stagnation)
     rng = np.random.default_rng(rng)
     p_link = 1.0 - (1.0 - 1.0 / size) ** informants
-    geo, scal = geometry(robot, side)
+    geo = kernel_geometry(robot)
     free = np.asarray(robot.free_actuators, dtype=np.int64)
     x, value, evaluations, iterations, reached, code = _spso_kernel(
         rng, lo, hi, size, _NO_LIMIT if budget == math.inf else int(budget), target is not None,
         0.0 if target is None else float(target), -1.0 if time_budget is None else float(time_budget), start,
         -1 if stagnation is None else int(stagnation), float(stagnation_tol), float(p_link), bool(early),
-        np.array([W, C]), free, geo, scal, *point_arrays(robot, pts))
+        np.array([W, C]), free, geo, check_side(side), *point_arrays(robot, pts))
     if reached:
         message = f"target {target} reached"
     else:
@@ -258,17 +258,12 @@ def optimize_path(robot: Robot, points, *, early: bool, swarm_size: int = 40, ma
     return SPSOResult(x, float(value), int(evaluations), int(iterations), success, message)
 
 
-
-
 def warm_up() -> None:
     """Compile (first start) or load from the cache the optimizer kernels, with tiny inputs of real types."""
-    rows = np.zeros((10, 3))
-    rows[4], rows[8], rows[9], rows[6] = 1.0, -1.0, 1.0, 2.0
-    geo, scal = tuple(float(g) for g in rows.ravel()), (1e-24, 1e-12, 1.0, 0.0, 0.0)
     pts = tuple(np.full((3, 2), 0.5) for _ in range(4))
     free = np.array([0], dtype=np.int64)
     rng = np.random.default_rng(0)
     lo, hi = np.array([-0.1]), np.array([0.1])
     for early in (False, True):
         _spso_kernel(rng, lo, hi, 4, 40, True, -2.0, 1.0, time.perf_counter(), 2, 0.0, 0.5, early,
-                     np.array([W, C]), free, geo, scal, *pts)
+                     np.array([W, C]), free, warm_up_geometry(), 0.0, *pts)
