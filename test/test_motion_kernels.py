@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import re
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -53,7 +55,7 @@ def assert_same(got, expected):
     if np.isnan(expected.min_dexterity):
         assert np.isnan(got.min_dexterity)
     else:
-        # numpy's AVX-512 arccos may round the last bit differently from the C library's (kernels.py).
+        # numpy's AVX-512 arccos may round the last bit differently from the C library's (see kinematics/compiled.py).
         assert got.min_dexterity == pytest.approx(expected.min_dexterity, rel=1e-14, abs=0)
 
 
@@ -188,7 +190,29 @@ def test_short_and_moving_trajectories(planner):
     assert not m.success and "between waypoints" in m.message     # refused by the compiled check
 
 
-def test_kernels_release_the_gil():
+def test_kernels_release_the_gil(planner, trajectories):
+    """Another Python thread keeps running while check_motion checks a long motion (the kernel is nogil)."""
     assert mcc._check_kernel.targetoptions.get("nogil") is True
     assert mcc._assemble_kernel.targetoptions.get("nogil") is True
-    assert mc.warm_up() >= 0.0
+    mc.warm_up()
+    tr = max(trajectories, key=lambda t: len(t.times))
+    span = {}
+
+    def check():
+        span["start"] = time.perf_counter()
+        span["check"] = mc.check_motion(planner.robot, tr, start_pose=tr.poses[0], min_dexterity=0.05,
+                                        substeps=8000, compiled=True)
+        span["end"] = time.perf_counter()
+
+    worker = threading.Thread(target=check)
+    ticks = []
+    worker.start()
+    while worker.is_alive():
+        ticks.append(time.perf_counter())
+    worker.join()
+    assert span["check"].ok and span["check"].samples > 100_000
+    inside = [t for t in ticks if span["start"] <= t <= span["end"]]
+    edges = [span["start"], *inside, span["end"]]
+    longest = max(b - a for a, b in zip(edges[:-1], edges[1:]))
+    # Holding the GIL, the kernel would stop this thread for (nearly) the whole check in one gap.
+    assert len(inside) > 100 and longest < 0.5 * (span["end"] - span["start"]), (len(inside), longest)

@@ -19,8 +19,8 @@ interpreter to its timers meanwhile) when numba is available, and the numpy refe
 (``compiled=False`` asks for the reference). The kernels repeat the reference's operations in its
 order, including the spline sampling of :meth:`JointTrajectory.sample` and the order in which a
 chunk of samples is checked, so they report the same result, reason and poses. Only the dexterity
-may differ in the last bit, where numpy's vectorised ``arccos`` (AVX-512) rounds differently from
-the C library's (see core/kernels.py).
+may differ in the last bit, where numpy's vectorised ``arccos`` may round differently from the C
+library's (SIMD builds of numpy).
 """
 
 from __future__ import annotations

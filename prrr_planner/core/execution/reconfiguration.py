@@ -38,7 +38,7 @@ from ..kinematics.robot import Robot
 
 _STEP = 0.1              # RRT extension step in the metric (x, y, L·φ, λ), m
 _PHI_MARGIN = 0.6        # the search samples φ this far beyond the start's and goal's, rad
-_MIN_SEGMENTS = 10       # the straight line "together" has at least this many steps (as before)
+_MIN_SEGMENTS = 10       # the straight line "together" has at least this many steps
 
 
 @dataclass(frozen=True)
@@ -184,35 +184,14 @@ def search(robot: Robot, start_pose, start_lambdas, goal_pose, goal_lambdas, *, 
     edges = _Edges(robot, side, min_dexterity, spacing, jit.use_compiled(compiled))
     ends = edges.safe(np.vstack([a, b]))
     refusal = f"reconfiguration from the current state to the path start is not safe (min dexterity {min_dexterity}): "
-    if side == 0.0 or not ends[0]:
-        f = float(robot.dexterity(p0[None], l0)[0])
-        return _refused(refusal + f"the current state itself has dexterity {f:.4f} (unreachable, singular or "
-                                  "below the minimum)", t0)
-    if not ends[1]:
-        goal_side = float(robot.singularity_side(p1[None], l1)[0])
-        f = float(robot.dexterity(p1[None], l1)[0])
-        if goal_side == -side:
-            why = ("is across a type-two singularity from the robot (det A of the opposite sign): no continuous "
-                   "motion reaches it; plan with the robot's state (plan(poses, start))")
-        else:
-            why = f"has dexterity {f:.4f} (unreachable, singular or below the minimum)"
-        return _refused(refusal + f"the path start with the planned actuators {why}", t0)
+    why = _unsafe_ends(robot, p0, l0, p1, l1, side, ends)
+    if why:
+        return _refused(refusal + why, t0)
     # 1. Straight lines, in three orders.
-    corners = {"together": [a, b], "actuators first": [a, np.r_[p0, l1], b],
-               "platform first": [a, np.r_[p1, l0], b]}
-    worst = []
-    for name, vertices in corners.items():
-        bad = None
-        for u, v in zip(vertices[:-1], vertices[1:]):
-            n = max(edges.steps(u, v), _MIN_SEGMENTS if len(vertices) == 2 else 1)
-            k, _ = edges.prefix(u, v, n)
-            if k <= n:
-                bad = edges.samples(u, v, n)[k]
-                break
-        if bad is None:
-            c = edges.densify(vertices, _MIN_SEGMENTS if len(vertices) == 2 else 1)
-            return Reconfiguration(c[:, :3], c[:, 3:], True, name, name, time.perf_counter() - t0)
-        worst.append(f"{name}: {_why(robot, bad, side, min_dexterity)}")
+    found, worst = _straight_lines(robot, edges, a, b)
+    if found is not None:
+        name, c = found
+        return Reconfiguration(c[:, :3], c[:, 3:], True, name, name, time.perf_counter() - t0)
     # 2. RRT-Connect in (x, y, φ, λ), then a greedy shortcut.
     t1 = time.perf_counter()
     path, nodes = _rrt_connect(robot, edges, a, b, np.random.default_rng(rng), t0 + time_budget, max_iterations)
@@ -229,6 +208,45 @@ def search(robot: Robot, start_pose, start_lambdas, goal_pose, goal_lambdas, *, 
     return Reconfiguration(c[:, :3], c[:, 3:], True, "search",
                            f"search: {len(path) - 1} straight pieces, {nodes} configurations, "
                            f"{search_s * 1e3:.1f} ms", time.perf_counter() - t0, search_s, nodes)
+
+
+def _unsafe_ends(robot: Robot, p0, l0, p1, l1, side: float, ends: np.ndarray) -> str:
+    """Why the start (p0, l0) or the goal (p1, l1) itself is not safe ('' if both are)."""
+    if side == 0.0 or not ends[0]:
+        f = float(robot.dexterity(p0[None], l0)[0])
+        return (f"the current state itself has dexterity {f:.4f} (unreachable, singular or below the "
+                "minimum)")
+    if not ends[1]:
+        goal_side = float(robot.singularity_side(p1[None], l1)[0])
+        f = float(robot.dexterity(p1[None], l1)[0])
+        if goal_side == -side:
+            why = ("is across a type-two singularity from the robot (det A of the opposite sign): no continuous "
+                   "motion reaches it; plan with the robot's state (plan(poses, start))")
+        else:
+            why = f"has dexterity {f:.4f} (unreachable, singular or below the minimum)"
+        return f"the path start with the planned actuators {why}"
+    return ""
+
+
+def _straight_lines(robot: Robot, edges: _Edges, a: np.ndarray, b: np.ndarray):
+    """The first safe straight line a ↦ b of three orders: ((name, samples (m, 6)) or None, why each failed)."""
+    p0, l0, p1, l1 = a[:3], a[3:], b[:3], b[3:]
+    corners = {"together": [a, b], "actuators first": [a, np.r_[p0, l1], b],
+               "platform first": [a, np.r_[p1, l0], b]}
+    worst = []
+    for name, vertices in corners.items():
+        least = _MIN_SEGMENTS if len(vertices) == 2 else 1
+        bad = None
+        for u, v in zip(vertices[:-1], vertices[1:]):
+            n = max(edges.steps(u, v), least)
+            k, _ = edges.prefix(u, v, n)
+            if k <= n:
+                bad = edges.samples(u, v, n)[k]
+                break
+        if bad is None:
+            return (name, edges.densify(vertices, least)), worst
+        worst.append(f"{name}: {_why(robot, bad, edges.side, edges.floor)}")
+    return None, worst
 
 
 def _why(robot: Robot, c: np.ndarray, side: float, min_dexterity: float) -> str:

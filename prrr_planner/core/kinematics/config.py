@@ -109,13 +109,11 @@ def _positive(value: np.ndarray, where: str) -> None:
         raise ValueError(f"{where}: lengths must be positive (> 0 m); got {value.tolist()}")
 
 
-def parse_robot_config(data) -> RobotConfig:
-    """Validate the mapping under the top-level ``robot:`` key of robot.yaml."""
-    root = _field(data, "robot", "robot.yaml") if isinstance(data, dict) else None
-    if root is None:
-        raise ValueError("robot.yaml: the file must be a mapping with a top-level 'robot:' key")
-    if not isinstance(root, dict):
-        raise ValueError("robot: must be a mapping of fields (working_mode, chains, ...)")
+def _chain_columns(root: dict) -> dict[str, list]:
+    """The three chains field by field, each a list of 3.
+
+    Keys: g (base joint), a (rail angle), s (stroke), l (links), p (platform joint), pj and rj (joint names).
+    """
     chains = _field(root, "chains", "robot")
     if not isinstance(chains, list) or len(chains) != 3:
         raise ValueError("robot.chains: must be a list of exactly 3 chains (one per leg)")
@@ -144,14 +142,11 @@ def parse_robot_config(data) -> RobotConfig:
     names = cols["pj"] + cols["rj"]
     if len(set(names)) != 6:
         raise ValueError(f"robot.chains: the six joint names must be distinct; got {names}")
+    return cols
 
-    mode = _field(root, "working_mode", "robot")
-    if mode not in WORKING_MODES:
-        raise ValueError(f"robot.working_mode: unknown mode {mode!r}; use one of {sorted(WORKING_MODES)}")
-    length = float(_numbers(_field(root, "characteristic_length", "robot"), (),
-                            "robot.characteristic_length", "in m"))
-    _positive(np.array([length]), "robot.characteristic_length")
 
+def _redundancy(root: dict) -> tuple[list, int]:
+    """(redundant_actuators as written, 1-based; redundancy r)."""
     order = root.get("redundant_actuators", [1, 2, 3])
     if (not isinstance(order, list) or any(isinstance(k, bool) or k not in (1, 2, 3) for k in order)
             or len(set(order)) != len(order)):
@@ -161,7 +156,11 @@ def parse_robot_config(data) -> RobotConfig:
     if isinstance(r, bool) or not isinstance(r, int) or not 0 <= r <= len(order):
         raise ValueError(f"robot.redundancy: must be an integer in 0..{len(order)} "
                          f"(at most the number of redundant_actuators); got {r!r}")
+    return order, r
 
+
+def _workspace(root: dict) -> tuple[np.ndarray, np.ndarray]:
+    """(workspace box (2, 2) m, home pose (3,))."""
     ws = _field(root, "workspace", "robot")
     box = np.stack([_numbers(_field(ws, k, "robot.workspace"), (2,), f"robot.workspace.{k}",
                              "[min, max] in m") for k in ("x", "y")])
@@ -169,6 +168,26 @@ def parse_robot_config(data) -> RobotConfig:
         raise ValueError(f"robot.workspace: each axis must be [min, max] with min < max; got {box.tolist()}")
     home = _numbers(root.get("home_pose", [float(box[0].mean()), float(box[1].mean()), 0.0]), (3,),
                     "robot.home_pose", "[x, y] in m and phi in rad")
+    return box, home
+
+
+def parse_robot_config(data) -> RobotConfig:
+    """Validate the mapping under the top-level ``robot:`` key of robot.yaml."""
+    root = _field(data, "robot", "robot.yaml") if isinstance(data, dict) else None
+    if root is None:
+        raise ValueError("robot.yaml: the file must be a mapping with a top-level 'robot:' key")
+    if not isinstance(root, dict):
+        raise ValueError("robot: must be a mapping of fields (working_mode, chains, ...)")
+    cols = _chain_columns(root)
+    mode = _field(root, "working_mode", "robot")
+    if mode not in WORKING_MODES:
+        raise ValueError(f"robot.working_mode: unknown mode {mode!r}; use one of {sorted(WORKING_MODES)}")
+    length = float(_numbers(_field(root, "characteristic_length", "robot"), (),
+                            "robot.characteristic_length", "in m"))
+    _positive(np.array([length]), "robot.characteristic_length")
+
+    order, r = _redundancy(root)
+    box, home = _workspace(root)
     limits = _numbers(root.get("revolute_limits", [-2 * np.pi, 2 * np.pi]), (2,), "robot.revolute_limits",
                       "[min, max] in rad")
     if limits[0] >= limits[1]:

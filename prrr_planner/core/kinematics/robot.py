@@ -312,7 +312,7 @@ class Robot:
         :meth:`dexterity_and_det_from_state`): the robot's side of the type-two singularities. A
         feasible configuration on the other side (or on a singularity, det M = 0) scores
         -(f + 1e-12) < 0, graded towards the singularity that separates it from the accepted side.
-        ``side`` = 0 accepts both (the unconstrained criterion, bitwise as before).
+        ``side`` = 0 accepts both (the unconstrained criterion).
         """
         f, det = self.dexterity_and_det_from_state(st)
         if side != 0.0:

@@ -10,9 +10,9 @@ in the previous call), in blocks, so that most particles are closed after one po
 number of numpy calls per iteration stays small. ``block_growth=1`` walks one
 point at a time, exactly as in the paper.
 
-This is the readable reference. The planner runs the compiled form in ``core/kernels.py``
-(``CompiledObjective``, ``optimize_path``), which walks each particle one point at a time and
-returns the same FEs and q_r as ``block_growth=1`` (tested in test/test_kernels.py).
+This is the readable reference. The compiled form (:mod:`~prrr_planner.core.optimize.fitness_compiled`,
+:func:`~prrr_planner.core.optimize.spso_compiled.optimize_path`) walks each particle one point at a time
+and returns the same FEs and q_r as ``block_growth=1``.
 """
 
 from __future__ import annotations
@@ -36,9 +36,8 @@ class PathObjective:
     early : use the early-terminating form (needs ``bound``, the personal bests, from the optimizer).
     block_growth : blocks of points the early-terminating form walks: an integer g walks blocks of
         1, g, g², ... points (g = 1: one point at a time, exactly as in the paper); None evaluates the
-        worst point and then all others at once. The default 4 keeps 96 % of the FE savings of g = 2
-        with the wall time of the unchanged fitness (r = 3: 14.2k FEs in 9.0 ms against 13.7k in
-        10.8 ms for g = 2 and 22.0k in 9.0 ms unchanged, 10 circles x 8 runs).
+        worst point and then all others at once. The default 4 keeps most of the FE savings of g = 2
+        at the wall time of the unchanged fitness (figures in docs/benchmark.md).
     side : accept only configurations with this sign of det A (+1 or -1; the robot's side of the
         type-two singularities), the other side penalised as in :meth:`Robot.objective_from_state`;
         0 accepts both.

@@ -2,7 +2,8 @@
 
 :func:`spso` is a thin loop over small steps — :func:`initialise`, :func:`informant_links` (topology),
 :func:`best_informants`, :func:`move`, :func:`confine`, :func:`accept` (FE accounting, personal bests)
-and :func:`stop_rule` — which ``core/kernels.py`` compiles step for step, in the same order of draws.
+and :func:`stop_rule` — which :mod:`~prrr_planner.core.optimize.spso_compiled` compiles step for step, in the
+same order of draws.
 
 Follows the reference C code ``standard_pso_2011_c/PSO.c``: adaptive random
 topology, hypersphere sampling around the centre of gravity G of x, p' and l', confinement by
@@ -81,7 +82,7 @@ def _check_bounds(bounds) -> tuple[np.ndarray, np.ndarray]:
     return b[:, 0].copy(), b[:, 1].copy()
 
 
-# -- the steps of one run; core/kernels.py compiles the same steps, in the same order of draws ---------
+# -- the steps of one run; spso_compiled compiles the same steps, in the same order of draws ---------
 @dataclass
 class Swarm:
     """State of one SPSO run between iterations (mutated in place by the steps below).
