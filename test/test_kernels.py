@@ -129,15 +129,20 @@ def test_compiled_fitness_counts_and_scores_as_the_reference(robot, rng):
     assert 0 < ref.evaluations < 11 * 40 * 60          # the early termination saved something
 
 
+def _criterion_inputs(robot, r, rng, phi):
+    """Robot with redundancy r, 200 points around the workspace (|φ| ≤ phi) and 30 settings around the strokes."""
+    rb = robot.with_redundancy(r)
+    (x0, x1), (y0, y1) = rb.config.workspace
+    points = np.column_stack([rng.uniform(x0 - 0.1, x1 + 0.1, 200), rng.uniform(y0 - 0.1, y1 + 0.1, 200),
+                              rng.uniform(-phi, phi, 200)])
+    box = rb.stroke_bounds()
+    return rb, points, rng.uniform(box[:, 0] - 0.05, box[:, 1] + 0.05, (30, r))
+
+
 def test_criterion_matches_the_reference_within_ulps(robot, rng):
     """Inside and outside the strokes and the reach (penalty branch), r = 1..3."""
     for r in (1, 2, 3):
-        rb = robot.with_redundancy(r)
-        (x0, x1), (y0, y1) = rb.config.workspace
-        points = np.column_stack([rng.uniform(x0 - 0.1, x1 + 0.1, 200), rng.uniform(y0 - 0.1, y1 + 0.1, 200),
-                                  rng.uniform(-0.6, 0.6, 200)])
-        box = rb.stroke_bounds()
-        Q = rng.uniform(box[:, 0] - 0.05, box[:, 1] + 0.05, (30, r))
+        rb, points, Q = _criterion_inputs(robot, r, rng, phi=0.6)
         a = PathObjective(rb, points).criterion(Q)
         b = fitness_compiled.CompiledObjective(rb, points).criterion(Q)
         assert (a < 0).any() and (a > 0).any()
@@ -148,12 +153,7 @@ def test_criterion_matches_the_reference_within_ulps(robot, rng):
 def test_signed_criterion_matches_the_reference(robot, rng):
     """With side = ±1: both sides, the singularities between, infeasible settings; sign and value agree."""
     for r in (1, 2, 3):
-        rb = robot.with_redundancy(r)
-        (x0, x1), (y0, y1) = rb.config.workspace
-        points = np.column_stack([rng.uniform(x0 - 0.1, x1 + 0.1, 200), rng.uniform(y0 - 0.1, y1 + 0.1, 200),
-                                  rng.uniform(-1.2, 1.2, 200)])
-        box = rb.stroke_bounds()
-        Q = rng.uniform(box[:, 0] - 0.05, box[:, 1] + 0.05, (30, r))
+        rb, points, Q = _criterion_inputs(robot, r, rng, phi=1.2)
         free = PathObjective(rb, points).criterion(Q)
         for side in (1.0, -1.0):
             a = PathObjective(rb, points, side=side).criterion(Q)
