@@ -8,6 +8,8 @@ from conftest import random_feasible
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from prrr_planner.core.kinematics.angles import wrap_angle
+
 
 def loop_closure(robot, poses, theta, lambdas):
     """Φ_i = ‖P_i(x) - M_i(θ, λ)‖² - l_i2², the residual the Jacobians differentiate."""
@@ -64,7 +66,7 @@ def test_working_mode_changes_elbow(robot, rng):
     assert ok.all()
     assert np.abs(loop_closure(left, poses, th_l, lam)).max() < 1e-12
     # The two elbows are mirror images about G-P, so they differ unless a chain is stretched.
-    assert np.median(np.abs(np.angle(np.exp(1j * (th_r - th_l))))) > 0.1
+    assert np.median(np.abs(wrap_angle(th_r - th_l))) > 0.1
 
 
 def test_jacobians_match_finite_differences_of_loop_closure(robot, rng):
