@@ -9,7 +9,9 @@ from conftest import random_feasible
 from prrr_planner.core import jit
 from prrr_planner.core.execution.motion_check import check_motion
 from prrr_planner.core.execution.reconfiguration import search
-from prrr_planner.core.execution.trajectory import build_trajectory, reconfiguration
+from prrr_planner.core.execution.settings import MotionSettings
+from prrr_planner.core.execution.trajectory import build_trajectory
+from prrr_planner.core.motion import RobotState
 
 SPACING, MIN_DEX = 0.005, 0.05
 # From home, the straight lines to this (pose, λ) all fall below the minimum dexterity (found by a
@@ -35,12 +37,19 @@ def assert_safe(robot, r, start, goal, side):
     assert st.feasible.all() and f.min() >= MIN_DEX and np.all(np.sign(det) == side)
 
 
-def executed(robot, goal_pose, goal_lambdas, start, **kwargs):
+class ShortPath:
+    """A plan's two fields build_trajectory reads: a 3 mm path at the goal with the goal's λ."""
+
+    def __init__(self, goal_pose, goal_lambdas):
+        self.trajectory_points = np.vstack([goal_pose, goal_pose + [0.003, 0.0, 0.0]])
+        self.lambdas = goal_lambdas
+
+
+def executed(robot, goal_pose, goal_lambdas, start, settings: MotionSettings):
     """build_trajectory from ``start`` to a short path at the goal, then check_motion of the result."""
-    path = np.vstack([goal_pose, goal_pose + [0.003, 0.0, 0.0]])
-    res = build_trajectory(robot, path, goal_lambdas, start_pose=start[0], start_lambdas=start[1],
-                           start_theta=start[2], cartesian_speed=0.1, reconfiguration_speed=0.05,
-                           min_dexterity=MIN_DEX, spacing=SPACING, **kwargs)
+    state = RobotState(start[0], np.r_[start[1], start[2]])
+    res = build_trajectory(robot, ShortPath(goal_pose, goal_lambdas), state, settings, min_dexterity=MIN_DEX,
+                           spacing=SPACING)
     assert res.success, res.message
     check = check_motion(robot, res.trajectory, start_pose=start[0], min_dexterity=MIN_DEX, substeps=4)
     return res, check
@@ -56,7 +65,7 @@ def test_search_finds_a_safe_motion_where_the_straight_lines_fail(robot):
     r = search(robot, start[0], start[1], *AROUND, spacing=SPACING, min_dexterity=MIN_DEX, time_budget=1.0, rng=0)
     assert r.success and r.method == "search" and r.search_s > 0 and r.nodes > 2, r.message
     assert_safe(robot, r, start, AROUND, side)
-    res, check = executed(robot, *AROUND, start, reconfiguration_budget=1.0, rng=0)
+    res, check = executed(robot, *AROUND, start, MotionSettings(reconfiguration_budget=1.0, seed=0))
     assert "reconfiguration (search:" in res.message
     assert check.ok, check.reason
     assert check.min_dexterity >= MIN_DEX
@@ -83,9 +92,7 @@ def test_a_goal_across_a_singularity_is_refused_with_the_reason(robot, rng):
     assert not r.success and len(r.poses) == 0 and r.nodes == 0
     assert "across a type-two singularity from the robot" in r.message
     assert r.elapsed_s < 0.05                            # told at once, not after the budget
-    p, lam, how = reconfiguration(robot, start[0], start[1], poses[across], lams[across], spacing=SPACING,
-                                  min_dexterity=MIN_DEX)
-    assert p.shape == (0, 3) and lam.shape == (0, 3) and "not safe (min dexterity 0.05)" in how
+    assert "not safe (min dexterity 0.05)" in r.message
 
 
 def test_a_search_that_runs_out_says_what_it_tried(robot):
@@ -134,7 +141,7 @@ def test_every_returned_reconfiguration_passes_check_motion(robot):
             continue
         methods.append(r.method)
         assert_safe(robot, r, start, goal, side)
-        res, check = executed(robot, *goal, start, reconfiguration_budget=1.0, rng=0)
+        res, check = executed(robot, *goal, start, MotionSettings(reconfiguration_budget=1.0, seed=0))
         assert check.ok, (goal, r.method, check.reason)
     assert len(methods) >= 15 and "together" in methods and "search" in methods
 

@@ -8,6 +8,8 @@ from conftest import random_feasible
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from prrr_planner.core.kinematics.angles import wrap_angle
+
 
 def loop_closure(robot, poses, theta, lambdas):
     """Φ_i = ‖P_i(x) - M_i(θ, λ)‖² - l_i2², the residual the Jacobians differentiate."""
@@ -18,6 +20,18 @@ def loop_closure(robot, poses, theta, lambdas):
     gy = cfg.base_joints[:, 1] + lambdas * cfg.rail_directions[:, 1]
     mx, my = gx + cfg.link1 * np.cos(theta), gy + cfg.link1 * np.sin(theta)
     return (Px - mx) ** 2 + (Py - my) ** 2 - cfg.link2 ** 2
+
+
+def infeasibility(robot, poses, lambdas):
+    """Total reach and stroke violation, shape (N,), m, from the geometry alone (0 exactly where feasible)."""
+    cfg = robot.config
+    joints = robot.platform_joints(poses)
+    gx = cfg.base_joints[:, 0] + lambdas * cfg.rail_directions[:, 0]
+    gy = cfg.base_joints[:, 1] + lambdas * cfg.rail_directions[:, 1]
+    d = np.hypot(joints.px.T - gx, joints.py.T - gy)
+    reach = np.maximum(d - (cfg.link1 + cfg.link2), 0) + np.maximum(np.abs(cfg.link1 - cfg.link2) - d, 0)
+    stroke = np.maximum(lambdas - cfg.stroke_max, 0) + np.maximum(cfg.stroke_min - lambdas, 0)
+    return (reach + stroke).sum(axis=-1)
 
 
 def test_ik_satisfies_loop_closure(robot, rng):
@@ -52,7 +66,7 @@ def test_working_mode_changes_elbow(robot, rng):
     assert ok.all()
     assert np.abs(loop_closure(left, poses, th_l, lam)).max() < 1e-12
     # The two elbows are mirror images about G-P, so they differ unless a chain is stretched.
-    assert np.median(np.abs(np.angle(np.exp(1j * (th_r - th_l))))) > 0.1
+    assert np.median(np.abs(wrap_angle(th_r - th_l))) > 0.1
 
 
 def test_jacobians_match_finite_differences_of_loop_closure(robot, rng):
@@ -106,8 +120,9 @@ def test_dexterity_bounded_and_zero_when_infeasible(robot, x, y, phi, l1, l2, l3
     assert 0.0 <= f[0] <= 1.0
     if not feasible[0]:
         assert f[0] == 0.0
-        assert robot.objective(pose, lam)[0] < 0.0
-        assert robot.infeasibility(pose, lam)[0] > 0.0
+        # The penalty is the violation (at least 1e-12, so that it is < 0 on the reach boundary too).
+        violation = infeasibility(robot, pose, lam)[0]
+        assert robot.objective(pose, lam)[0] == pytest.approx(-max(violation, 1e-12), rel=1e-9, abs=1e-15)
     else:
         assert robot.objective(pose, lam)[0] == f[0]
 

@@ -188,12 +188,11 @@ class RedundancyPlanner:
         """
         if not jit.available():
             return 0.0
-        from .execution import motion_check
-        from .kinematics import compiled as kinematics_compiled
+        from .execution import motion_check, reconfiguration
         from .maps import cover, path_cover
         t0 = time.perf_counter()
         spso_compiled.warm_up()
-        kinematics_compiled.warm_up()
+        reconfiguration.warm_up()
         cover.warm_up()
         path_cover.warm_up()
         motion_check.warm_up()

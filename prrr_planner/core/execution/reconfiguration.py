@@ -30,12 +30,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import jit
-from ..kinematics import compiled as kinematics_compiled
+from ..jit import jit as compiled_function
+from ..kinematics.angles import wrap_angle
+from ..kinematics.compiled import objective, platform_joint
+from ..kinematics.geometry import kernel_geometry, warm_up_geometry
 from ..kinematics.robot import Robot
 
 _STEP = 0.1              # RRT extension step in the metric (x, y, L·φ, λ), m
 _PHI_MARGIN = 0.6        # the search samples φ this far beyond the start's and goal's, rad
-_MIN_SEGMENTS = 10       # the straight line "together" has at least this many steps (as before)
+_MIN_SEGMENTS = 10       # the straight line "together" has at least this many steps
 
 
 @dataclass(frozen=True)
@@ -71,10 +74,7 @@ class _Edges:
         self.robot, self.side, self.floor, self.spacing = robot, float(side), float(min_dexterity), float(spacing)
         self.weights = np.array([1.0, 1.0, robot.config.characteristic_length, 1.0, 1.0, 1.0])
         self.compiled = compiled
-        if compiled:
-            self.geo, self.scal = kinematics_compiled.geometry(robot, side)
-            pj = robot.config.platform_joints
-            self.pj = tuple(float(v) for v in np.r_[pj[:, 0], pj[:, 1]])
+        self.geo = kernel_geometry(robot)
 
     def steps(self, a: np.ndarray, b: np.ndarray) -> int:
         """Steps of a ↦ b so that each is ≤ spacing in (x, y, L·φ) and in λ (at least 1)."""
@@ -100,7 +100,7 @@ class _Edges:
         """(safe leading samples, steps n) of the segment a ↦ b; n + 1 safe samples: all of it."""
         n = self.steps(a, b) if n is None else n
         if self.compiled:
-            return kinematics_compiled.segment_prefix(a, b, n, self.geo, self.scal, self.pj, self.floor), n
+            return int(_segment_prefix(a, b, n, self.geo, self.side, self.floor)), n
         ok = self.safe(self.samples(a, b, n))
         return (n + 1 if ok.all() else int(np.argmin(ok))), n
 
@@ -151,7 +151,7 @@ def _refused(message: str, t0: float, search_s: float = 0.0, nodes: int = 0) -> 
 
 def search(robot: Robot, start_pose, start_lambdas, goal_pose, goal_lambdas, *, spacing: float,
            min_dexterity: float, time_budget: float = 0.05, rng=None, max_iterations: int | None = None,
-           compiled: bool = True) -> Reconfiguration:
+           compiled: bool | None = None) -> Reconfiguration:
     """A safe motion from (start pose, start λ) to (goal pose, goal λ), or why there is none.
 
     Parameters
@@ -165,7 +165,8 @@ def search(robot: Robot, start_pose, start_lambdas, goal_pose, goal_lambdas, *, 
     rng : seed or ``numpy.random.Generator`` of the RRT's samples.
     max_iterations : RRT iterations at most (None: the time budget alone); a seeded search that
         ends by this rule, not by the clock, is reproducible on any machine.
-    compiled : check edges with the compiled kernel when numba is available.
+    compiled : check edges with the compiled kernel (None: when numba is available, see
+        :func:`~prrr_planner.core.jit.use_compiled`) or with numpy; the same verdicts.
 
     Returns
     -------
@@ -177,41 +178,20 @@ def search(robot: Robot, start_pose, start_lambdas, goal_pose, goal_lambdas, *, 
         raise ValueError(f"spacing must be > 0 m, got {spacing!r}")
     p0, p1 = np.asarray(start_pose, float).reshape(3), np.asarray(goal_pose, float).reshape(3).copy()
     l0, l1 = np.asarray(start_lambdas, float).reshape(3), np.asarray(goal_lambdas, float).reshape(3)
-    p1[2] = p0[2] + np.angle(np.exp(1j * (p1[2] - p0[2])))          # turn the short way
+    p1[2] = p0[2] + wrap_angle(p1[2] - p0[2])                        # turn the short way
     a, b = np.r_[p0, l0], np.r_[p1, l1]
     side = float(robot.singularity_side(p0[None], l0)[0])
     edges = _Edges(robot, side, min_dexterity, spacing, jit.use_compiled(compiled))
     ends = edges.safe(np.vstack([a, b]))
     refusal = f"reconfiguration from the current state to the path start is not safe (min dexterity {min_dexterity}): "
-    if side == 0.0 or not ends[0]:
-        f = float(robot.dexterity(p0[None], l0)[0])
-        return _refused(refusal + f"the current state itself has dexterity {f:.4f} (unreachable, singular or "
-                                  "below the minimum)", t0)
-    if not ends[1]:
-        goal_side = float(robot.singularity_side(p1[None], l1)[0])
-        f = float(robot.dexterity(p1[None], l1)[0])
-        if goal_side == -side:
-            why = ("is across a type-two singularity from the robot (det A of the opposite sign): no continuous "
-                   "motion reaches it; plan with the robot's state (plan(poses, start))")
-        else:
-            why = f"has dexterity {f:.4f} (unreachable, singular or below the minimum)"
-        return _refused(refusal + f"the path start with the planned actuators {why}", t0)
+    why = _unsafe_ends(robot, p0, l0, p1, l1, side, ends)
+    if why:
+        return _refused(refusal + why, t0)
     # 1. Straight lines, in three orders.
-    corners = {"together": [a, b], "actuators first": [a, np.r_[p0, l1], b],
-               "platform first": [a, np.r_[p1, l0], b]}
-    worst = []
-    for name, vertices in corners.items():
-        bad = None
-        for u, v in zip(vertices[:-1], vertices[1:]):
-            n = max(edges.steps(u, v), _MIN_SEGMENTS if len(vertices) == 2 else 1)
-            k, _ = edges.prefix(u, v, n)
-            if k <= n:
-                bad = edges.samples(u, v, n)[k]
-                break
-        if bad is None:
-            c = edges.densify(vertices, _MIN_SEGMENTS if len(vertices) == 2 else 1)
-            return Reconfiguration(c[:, :3], c[:, 3:], True, name, name, time.perf_counter() - t0)
-        worst.append(f"{name}: {_why(robot, bad, side, min_dexterity)}")
+    found, worst = _straight_lines(robot, edges, a, b)
+    if found is not None:
+        name, c = found
+        return Reconfiguration(c[:, :3], c[:, 3:], True, name, name, time.perf_counter() - t0)
     # 2. RRT-Connect in (x, y, φ, λ), then a greedy shortcut.
     t1 = time.perf_counter()
     path, nodes = _rrt_connect(robot, edges, a, b, np.random.default_rng(rng), t0 + time_budget, max_iterations)
@@ -228,6 +208,45 @@ def search(robot: Robot, start_pose, start_lambdas, goal_pose, goal_lambdas, *, 
     return Reconfiguration(c[:, :3], c[:, 3:], True, "search",
                            f"search: {len(path) - 1} straight pieces, {nodes} configurations, "
                            f"{search_s * 1e3:.1f} ms", time.perf_counter() - t0, search_s, nodes)
+
+
+def _unsafe_ends(robot: Robot, p0, l0, p1, l1, side: float, ends: np.ndarray) -> str:
+    """Why the start (p0, l0) or the goal (p1, l1) itself is not safe ('' if both are)."""
+    if side == 0.0 or not ends[0]:
+        f = float(robot.dexterity(p0[None], l0)[0])
+        return (f"the current state itself has dexterity {f:.4f} (unreachable, singular or below the "
+                "minimum)")
+    if not ends[1]:
+        goal_side = float(robot.singularity_side(p1[None], l1)[0])
+        f = float(robot.dexterity(p1[None], l1)[0])
+        if goal_side == -side:
+            why = ("is across a type-two singularity from the robot (det A of the opposite sign): no continuous "
+                   "motion reaches it; plan with the robot's state (plan(poses, start))")
+        else:
+            why = f"has dexterity {f:.4f} (unreachable, singular or below the minimum)"
+        return f"the path start with the planned actuators {why}"
+    return ""
+
+
+def _straight_lines(robot: Robot, edges: _Edges, a: np.ndarray, b: np.ndarray):
+    """The first safe straight line a ↦ b of three orders: ((name, samples (m, 6)) or None, why each failed)."""
+    p0, l0, p1, l1 = a[:3], a[3:], b[:3], b[3:]
+    corners = {"together": [a, b], "actuators first": [a, np.r_[p0, l1], b],
+               "platform first": [a, np.r_[p1, l0], b]}
+    worst = []
+    for name, vertices in corners.items():
+        least = _MIN_SEGMENTS if len(vertices) == 2 else 1
+        bad = None
+        for u, v in zip(vertices[:-1], vertices[1:]):
+            n = max(edges.steps(u, v), least)
+            k, _ = edges.prefix(u, v, n)
+            if k <= n:
+                bad = edges.samples(u, v, n)[k]
+                break
+        if bad is None:
+            return (name, edges.densify(vertices, least)), worst
+        worst.append(f"{name}: {_why(robot, bad, edges.side, edges.floor)}")
+    return None, worst
 
 
 def _why(robot: Robot, c: np.ndarray, side: float, min_dexterity: float) -> str:
@@ -308,3 +327,32 @@ def _shortcut(edges: _Edges, path: list[np.ndarray], deadline: float) -> list[np
         out.append(path[j])
         i = j
     return out
+
+
+# -- the compiled edge check ---------------------------------------------------------------------------------
+@compiled_function
+def _segment_prefix(a, b, n, geo, side, floor):
+    """Leading samples a + (b - a)·k/n, k = 0..n, of a segment in (x, y, φ, λ₁, λ₂, λ₃) that are safe.
+
+    Safe: feasible, on the side ``side`` of det A (when not 0) and criterion ≥ ``floor`` and > 0, as
+    :meth:`_Edges.safe`. Returns the count of safe samples before the first unsafe one (n + 1: all).
+    """
+    inv = 1.0 / n
+    ch = geo.chains
+    for k in range(n + 1):
+        t = k * inv
+        x = a[0] + t * (b[0] - a[0])
+        y = a[1] + t * (b[1] - a[1])
+        phi = a[2] + t * (b[2] - a[2])
+        lam = (a[3] + t * (b[3] - a[3]), a[4] + t * (b[4] - a[4]), a[5] + t * (b[5] - a[5]))
+        c, s = math.cos(phi), math.sin(phi)
+        pt = (platform_joint(ch[0], x, y, c, s), platform_joint(ch[1], x, y, c, s), platform_joint(ch[2], x, y, c, s))
+        f = objective(lam, pt, geo, side)
+        if not (f >= floor and f > 0.0):
+            return k
+    return n + 1
+
+
+def warm_up() -> None:
+    """Compile (first start) or load from the cache the edge check's kernel."""
+    _segment_prefix(np.zeros(6), np.ones(6), 2, warm_up_geometry(), 0.0, 0.0)
