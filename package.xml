@@ -26,6 +26,8 @@
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-numba</exec_depend>
+  <!-- tools/soak: memory and CPU time of the node processes -->
+  <exec_depend>python3-psutil</exec_depend>
   <!-- launch/*.launch.py (ros2 launch prrr_planner prrr.launch.py) -->
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>

@@ -17,7 +17,7 @@ setup(
         (f"share/{package_name}/config/maps", glob("config/maps/*.npz")),
         (f"share/{package_name}/launch", glob("launch/*.launch.py")),
     ],
-    install_requires=["setuptools", "numpy", "scipy", "PyYAML", "tqdm"],
+    install_requires=["setuptools", "numpy", "scipy", "PyYAML", "tqdm", "psutil"],
     extras_require={
         "test": ["pytest", "hypothesis", "ruff"],
         "figures": ["matplotlib"],
@@ -44,7 +44,7 @@ setup(
             "bench_messages = prrr_planner.tools.bench_messages:main",
             "bench_plan = prrr_planner.tools.bench_plan:main",
             "bench_reach = prrr_planner.tools.bench_reach:main",
-            "soak = prrr_planner.tools.soak:main",
+            "soak = prrr_planner.tools.soak.cli:main",
         ],
     },
 )

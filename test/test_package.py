@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import ast
 import os
+import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -42,9 +43,30 @@ def test_package_xml_declares_runtime_dependencies():
     deps = {e.text for e in root.findall("exec_depend")}
     for dep in ("rclpy", "nav_msgs", "geometry_msgs", "sensor_msgs", "trajectory_msgs",
                 "diagnostic_msgs", "visualization_msgs", "python3-numpy", "python3-scipy", "python3-yaml",
-                "launch", "launch_ros"):
+                "python3-psutil", "launch", "launch_ros"):
         assert dep in deps, dep
     assert root.find("export/build_type").text == "ament_python"
+
+
+def install_requires() -> list[str]:
+    """setup.py's install_requires, read from its source."""
+    for node in ast.walk(ast.parse((ROOT / "setup.py").read_text())):
+        if isinstance(node, ast.keyword) and node.arg == "install_requires":
+            return ast.literal_eval(node.value)
+    raise AssertionError("setup.py has no install_requires")
+
+
+@pytest.mark.package
+def test_runtime_dependencies_agree_in_every_list():
+    """Each library setup.py requires is in requirements.txt (pip) and package.xml (its rosdep key)."""
+    pip_names = {re.split(r"[<>=\[ ]", line.strip(), maxsplit=1)[0].lower()
+                 for line in (ROOT / "requirements.txt").read_text().splitlines() if line.strip()[:1].isalpha()}
+    rosdep = {e.text for e in ET.parse(ROOT / "package.xml").getroot().findall("exec_depend")}
+    rosdep_key = {"pyyaml": "python3-yaml"}
+    for name in (n.lower() for n in install_requires() if n != "setuptools"):
+        assert name in pip_names, f"{name} is not in requirements.txt"
+        assert rosdep_key.get(name, f"python3-{name}") in rosdep, f"{name} has no exec_depend in package.xml"
+    assert "psutil" in pip_names
 
 
 @pytest.mark.package

@@ -1,0 +1,140 @@
+"""The soak tool without ROS: its random paths, the process probe, the figures of a recorded run, the report."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from prrr_planner.tools.soak import cli
+from prrr_planner.tools.soak.processes import ProcessProbe, load_average
+from prrr_planner.tools.soak.report import report_lines
+from prrr_planner.tools.soak.run import code_fingerprint, random_path
+from prrr_planner.tools.soak.summary import GAP_LIMIT_S, Recording, Sample, reason_class, summarize
+
+
+def test_random_paths_are_seeded_small_and_flat():
+    a = [random_path(np.random.default_rng(7)) for _ in range(2)]
+    assert a[0][0] == a[1][0] and np.array_equal(a[0][1], a[1][1])
+    rng = np.random.default_rng(3)
+    kinds = set()
+    for _ in range(60):
+        kind, poses = random_path(rng)
+        kinds.add(kind)
+        assert poses.ndim == 2 and poses.shape[1] == 3 and len(poses) >= 8
+        assert np.all(poses[:, 2] == 0.0)
+        assert np.all((0.40 < poses[:, 0]) & (poses[:, 0] < 0.80) & (0.28 < poses[:, 1]) & (poses[:, 1] < 0.62))
+    assert kinds == {"circle", "arc", "line"}
+
+
+def test_reason_class_drops_the_numbers_only():
+    assert reason_class("path 12: q_r 0.31 m beyond the stroke") == "path #: q_r # m beyond the stroke"
+    assert reason_class("paths 3..7 too far, 1e-3 off") == reason_class("paths 4..9 too far, 2.5e-4 off")
+    assert reason_class("") == "(no reason)"
+
+
+def test_process_probe_reads_a_live_process_and_none_once_it_ended():
+    probe = ProcessProbe()
+    me = os.getpid()
+    rss, cpu = probe.rss_mib(me), probe.cpu_seconds(me)
+    assert rss is not None and 1.0 < rss < 1e5
+    assert cpu is not None and cpu > 0.0
+    child = subprocess.Popen([sys.executable, "-c", "x = b'1' * (64 * 2**20); print(flush=True); input()"],
+                             stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    try:
+        child.stdout.readline()                                  # the child holds its 64 MiB now
+        assert probe.rss_mib(child.pid) >= 64.0
+        assert probe.cpu_seconds(child.pid) is not None
+    finally:
+        child.communicate(b"\n")
+    assert probe.rss_mib(child.pid) is None and probe.cpu_seconds(child.pid) is None
+    load = load_average()
+    assert np.isnan(load) or load >= 0.0
+
+
+def test_code_fingerprint_names_the_package_source(tmp_path):
+    (tmp_path / "a.py").write_text("x = 1\n")
+    (tmp_path / "b.py").write_text("y = 2\n")
+    first = code_fingerprint(tmp_path)
+    assert "of 2 files" in first
+    (tmp_path / "a.py").write_text("x = 3\n")
+    assert code_fingerprint(tmp_path).split()[1] != first.split()[1]
+
+
+def _recording(**over) -> Recording:
+    """A run of 5 paths (plus the warm-up) with one of each case the summary tells apart."""
+    def ok(t, stamp):
+        return [(t, {"status": "ok", "trajectory_stamp": stamp})]
+    outcomes = {
+        "w": ok(0.5, "tw"),
+        "p1": ok(11.0, "t1"),
+        "p2": ok(12.0, "t2") + ok(12.5, "t2"),                              # answered twice
+        "p3": [(13.0, {"status": "error", "reason": "path 3: q_r 0.2 m out of stroke"})],
+        "p4": [(14.0, {"status": "superseded"})],
+        "p5": ok(15.0, "t5"),
+    }
+    sent = {"w": ("warm-up", 120, 0.0), **{f"p{i}": ("circle", 60, 10.0 + i) for i in range(1, 7)}}  # p6: missing
+    arrival = list(10.0 + 0.01 * np.arange(101))
+    arrival[50:] = [t + 0.2 for t in arrival[50:]]                          # one 210 ms gap
+    rec = Recording(command="soak --paths 6", code="sha1 x", domain=61, logdir="/tmp/x", warm="w", warmup_s=0.5,
+                    t0=10.0, t_end=16.0, t_drained=20.0, late=1, sent=sent, outcomes=outcomes,
+                    verdicts={"t1": ("accepted", "", 11.1), "t2": ("refused", "stroke 0.3 m", 12.1)},
+                    js_arrival=[arrival], js_stamp=[[100.0 + 0.01 * i for i in range(101)]],
+                    samples=[Sample(10.0 + i, 100.0 + i, 50.0, 30.0, 1.5) for i in range(10)],
+                    cpu0={"planner": 1.0, "controller": 2.0}, cpu1={"planner": 6.0, "controller": 3.0},
+                    exit_codes={"planner": 0, "controller": 0})
+    return replace(rec, **over)
+
+
+def test_summary_counts_every_outcome_and_verdict():
+    s = summarize(_recording())
+    assert s["paths_sent"] == 6 and s["late_publishes"] == 1
+    assert s["outcomes"] == {"ok": 3, "error": 1, "superseded": 1, "missing": 1}
+    assert s["missing_examples"] == ["p6"] and s["answered_twice"] == 1
+    assert s["errors"] == {"path #: q_r # m out of stroke": 1}
+    assert (s["ok"], s["accepted"], s["refused"], s["no_verdict"]) == (3, 1, 1, 1)
+    assert s["acceptance"] == 0.5 and s["acceptance_of_all_ok"] == pytest.approx(1 / 3)
+    assert s["refusals_top5"] == [("stroke # m", 1)]
+
+
+def test_summary_counts_no_verdict_during_a_controller_outage_apart():
+    kill = {"pid": 1, "t_kill": 14.5, "t_up": 16.0, "state_at_kill": "executing", "restart_s": 1.5}
+    s = summarize(_recording(kills=[kill]))
+    assert (s["no_verdict"], s["no_verdict_controller_down"]) == (0, 1)        # p5 (t5) at 15 s: in the outage
+    assert s["kills"] == [{"pid": 1, "state_at_kill": "executing", "restart_s": 1.5}]
+    assert s["cpu_cores_used"] == {}                                            # a new pid restarts the count
+
+
+def test_summary_memory_gaps_and_cpu():
+    s = summarize(_recording())
+    planner = s["rss"]["planner"]
+    assert (planner["start_mib"], planner["max_mib"], planner["end_mib"]) == (100.0, 109.0, 109.0)
+    assert planner["second_half_slope_mib_per_min"] == pytest.approx(60.0)    # 1 MiB per second
+    assert s["rss"]["controller"]["second_half_slope_mib_per_min"] == pytest.approx(0.0, abs=1e-9)
+    arrival = s["joint_states_arrival"]
+    assert arrival["samples"] == 100 and arrival["over_50ms"] == 1
+    assert arrival["max_ms"] == pytest.approx(210.0) and arrival["max_ms"] > GAP_LIMIT_S * 1e3
+    assert s["joint_states_gaps_over_50ms"]["arrival"] == [(0.49, 210.0)]
+    assert s["joint_states_stamps"]["over_50ms"] == 0
+    assert s["cpu_cores_used"] == {"planner": pytest.approx(0.5), "controller": pytest.approx(0.1)}
+    assert s["load"]["mean"] == 1.5 and s["rss_samples"] == 10
+
+
+def test_report_prints_the_figures():
+    text = "\n".join(report_lines(summarize(_recording())))
+    assert "outcomes: ok 3, error 1, superseded 1, missing 1; answered twice: 1" in text
+    assert "acceptance 50.000 %" in text and "missing (first): p6" in text
+    assert "RSS planner   : start 100.0 MiB, max 109.0 MiB, end 109.0 MiB (second half +60.00 MiB/min)" in text
+    assert "1 over 50 ms" in text and "CRASHES" not in text
+
+
+@pytest.mark.parametrize("argv", [["--rate", "0"], ["--paths", "0"], ["--duration", "-1"],
+                                  ["--paths", "5", "--duration", "5"]])
+def test_cli_refuses_a_run_of_nothing(argv):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(argv)
+    assert exc.value.code == 2
