@@ -1,19 +1,22 @@
 #!/usr/bin/env bash
-# Whole test suite: set up (first run only), lint, the ROS-native colcon flow, then every pytest test.
+# Whole test suite, each test once: set up (first run only), then the ROS-native colcon flow (build, test,
+# test-result) runs the tests that need an installed package or DDS (markers ros, linter, package), and
+# pytest runs all the others, spread over the cores (pytest-xdist). Extra arguments go to that second pass.
 set -euo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 top=$(cd "$here/.." && pwd)
+t_start=$SECONDS
 bash "$here/setup.sh"
 source "$here/env.sh"
 cd "$top"
+t_setup=$SECONDS
 # A distinct DDS domain per run, so parallel runs on one machine never hear each other.
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( (RANDOM % 90) + 5 ))}"
 echo "[test] ROS_DOMAIN_ID=$ROS_DOMAIN_ID ROS_AUTOMATIC_DISCOVERY_RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE"
 
-echo "[test] lint: ruff check"
-ruff check --no-cache .
-
-echo "[test] ROS-native flow: colcon build / colcon test / colcon test-result"
+# The DDS tests run one after the other: they time the nodes' streams, which must not share the cores.
+in_colcon="ros or linter or package"
+echo "[test] ROS-native flow: colcon build / colcon test -m \"$in_colcon\" / colcon test-result"
 touch "${PRRR_VENV:-$top/.venv}/COLCON_IGNORE"
 rm -rf build/prrr_planner install/prrr_planner
 colcon --log-base log build --base-paths . --packages-select prrr_planner --event-handlers console_cohesion-
@@ -22,9 +25,15 @@ colcon --log-base log build --base-paths . --packages-select prrr_planner --even
   source install/setup.bash
   set -u
   colcon --log-base log test --base-paths . --packages-select prrr_planner --return-code-on-test-failure \
-    --event-handlers console_direct+ --pytest-args -m "ros or linter or package"
+    --event-handlers console_direct+ --pytest-args -m "$in_colcon"
 )
 colcon --log-base log test-result --test-result-base build/prrr_planner --verbose
+t_colcon=$SECONDS
 
-echo "[test] full suite: pytest"
-python -m pytest -q "$@"
+echo "[test] times so far: setup $((t_setup - t_start)) s, colcon $((t_colcon - t_setup)) s"
+
+# The rest is CPU-bound core code and its subprocesses: one worker per core, idle workers take over
+# queued tests (a few take far longer than the others).
+workers="${PRRR_TEST_WORKERS:-auto}"
+echo "[test] the other tests: pytest -m \"not ($in_colcon)\" -n $workers"
+python -m pytest -q -n "$workers" --dist worksteal -m "not ($in_colcon)" "$@"
