@@ -10,6 +10,7 @@ bash "$here/setup.sh"
 source "$here/env.sh"
 cd "$top"
 t_setup=$SECONDS
+echo "[test] setup $((t_setup - t_start)) s"
 # A distinct DDS domain per run, so parallel runs on one machine never hear each other.
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( (RANDOM % 90) + 5 ))}"
 echo "[test] ROS_DOMAIN_ID=$ROS_DOMAIN_ID ROS_AUTOMATIC_DISCOVERY_RANGE=$ROS_AUTOMATIC_DISCOVERY_RANGE"
@@ -19,13 +20,19 @@ in_colcon="ros or linter or package"
 echo "[test] ROS-native flow: colcon build / colcon test -m \"$in_colcon\" / colcon test-result"
 touch "${PRRR_VENV:-$top/.venv}/COLCON_IGNORE"
 rm -rf build/prrr_planner install/prrr_planner
+# Compile the kernels into numba's per-user cache once (beside the build), so that the first DDS test does
+# not start several nodes that each compile them at the same time. The nodes under colcon test import the
+# source tree, like this process; a cold compile itself is tested by test_kernels (read-only installs).
+python -c "from prrr_planner.core.planner import RedundancyPlanner as P; print(f'[test] kernels ready in {P.warm_up():.1f} s')" &
+warm=$!
 colcon --log-base log build --base-paths . --packages-select prrr_planner --event-handlers console_cohesion-
+wait "$warm"
 (
   set +u  # the generated setup scripts read unset variables
   source install/setup.bash
   set -u
   colcon --log-base log test --base-paths . --packages-select prrr_planner --return-code-on-test-failure \
-    --event-handlers console_direct+ --pytest-args -m "$in_colcon"
+    --event-handlers console_direct+ --pytest-args -m "$in_colcon" --durations=10
 )
 colcon --log-base log test-result --test-result-base build/prrr_planner --verbose
 t_colcon=$SECONDS
