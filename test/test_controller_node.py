@@ -15,7 +15,8 @@ from rclpy.context import Context  # noqa: E402
 from prrr_planner.core.execution.trajectory import JointTrajectory  # noqa: E402
 from prrr_planner.core.kinematics.robot import Robot  # noqa: E402
 from prrr_planner.nodes.cdr import encode_joint_trajectory  # noqa: E402
-from prrr_planner.nodes.controller_node import ControllerNode, robot_markers  # noqa: E402
+from prrr_planner.nodes.controller_node import ControllerNode  # noqa: E402
+from prrr_planner.nodes.markers import robot_markers  # noqa: E402
 
 ROBOT = Robot.from_yaml(ROBOT_YAML)
 
@@ -43,28 +44,29 @@ def elbow_flipped(joints, pose):
 
 def test_a_failure_during_execution_holds_the_last_assembled_state(controller):
     """Bypassing validation, a motion that cannot be assembled is executed: the robot holds, no jam."""
-    here, pose = controller.joints.copy(), controller.pose.copy()
+    sim = controller.sim
+    here, pose = sim.joints.copy(), sim.pose.copy()
     flip = JointTrajectory(np.array([0.0, 1.0]), np.vstack([here, elbow_flipped(here, pose)]), np.zeros((2, 6)),
                            poses=np.vstack([pose, pose]))
     now = controller.get_clock().now().nanoseconds
-    with controller._lock:
-        controller.timeline.switch(now - 500_000_000, flip)       # half-way through the flip
+    with sim.lock:
+        sim.timeline.switch(now - 500_000_000, flip)              # half-way through the flip
     controller._tick()
-    assert controller.state == "error" and "holding the last pose" in controller.reason
-    np.testing.assert_array_equal(controller.joints, here)       # the last assembled state
-    np.testing.assert_array_equal(controller.pose, pose)
-    assert controller.timeline.segments == ()
+    assert sim.state == "error" and "holding the last pose" in sim.reason
+    np.testing.assert_array_equal(sim.joints, here)              # the last assembled state
+    np.testing.assert_array_equal(sim.pose, pose)
+    assert sim.timeline.segments == ()
     for _ in range(3):                                           # and it stays there
         controller._tick()
-        np.testing.assert_array_equal(controller.joints, here)
+        np.testing.assert_array_equal(sim.joints, here)
     # The next valid trajectory starts from the held state: accepted and executed.
     target = here + np.r_[0.004, 0.0, 0.0, 0.0, 0.0, 0.0]
     controller._accept(encode_joint_trajectory(ROBOT.config.joint_names, [0.0, 0.2], [here, target], None,
                                                "prrr_base"))
-    assert controller.accepted == 1 and len(controller.timeline.segments) == 1
-    start = controller.timeline.segments[0].start_ns
-    with controller._lock:
-        sample = controller.timeline.sample(start + 300_000_000)
+    assert sim.accepted == 1 and len(sim.timeline.segments) == 1
+    start = sim.timeline.segments[0].start_ns
+    with sim.lock:
+        sample = sim.timeline.sample(start + 300_000_000)
     np.testing.assert_array_equal(sample.positions, target)
 
 

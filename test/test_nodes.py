@@ -77,7 +77,7 @@ def core_planner():
 
 def wait_idle(client, timeout=30.0):
     """Wait until the controller is not executing, so the next trajectory starts from rest."""
-    return client.controller_status(lambda v: v["state"] in ("idle", "done"), timeout, since=client.mark())
+    return client.controller_status(lambda v: v.get("state") in ("idle", "done"), timeout, since=client.mark())
 
 
 def joints_now(client) -> np.ndarray:
@@ -481,6 +481,44 @@ def test_statuses_name_the_instance(system):
     arr = system.inbox["diagnostics"].wait_for(
         lambda a: any(s.name == "/prrr_controller: execution" for s in a.status), 5.0, since)
     assert arr is not None and {s.hardware_id for s in arr.status} == {"prrr"}
+
+
+# What a foreign node may put into a status named like the controller's answer (every key gets each).
+GARBAGE = ["soon", "", "1.5", "-1.000000000", "1.0000000000", "\u0661.\u0660" + "\u0660" * 8, "1e9.000000000", "true",
+           "\x00", "\u00fc" * 300]
+GOOD_ANSWER = {"accepted": "true", "trajectory_stamp": "1.000000000", "takes_over_at": "2.000000000",
+               "starts_in_s": "0.1000"}
+
+
+def test_a_foreign_status_named_like_the_controllers_answer_never_stops_the_planner(running):
+    """/diagnostics is shared by every node: garbage in any answer key is ignored with one warning."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    from prrr_planner.nodes.common import EVERYTHING
+    client = running.client
+    pub = client.node.create_publisher(DiagnosticArray, "/diagnostics", EVERYTHING)
+    deadline = time.monotonic() + 10.0
+    while pub.get_subscription_count() < 2 and time.monotonic() < deadline:   # the planner and our own reader
+        time.sleep(0.05)
+    time.sleep(1.0)                             # and the planner has discovered us (discovery is one-sided)
+
+    def status(values):
+        return DiagnosticStatus(name=client.controller_status_name, message="foreign",
+                                values=[KeyValue(key=k, value=v) for k, v in values.items()])
+
+    # The reported crash first: ValueError on int('soon') ended planner_node.
+    statuses = [status({**GOOD_ANSWER, "takes_over_at": "soon"})]
+    statuses += [status({**GOOD_ANSWER, key: junk}) for key in GOOD_ANSWER for junk in GARBAGE]
+    statuses += [status({**GOOD_ANSWER, "refused": "true", key: junk}) for key in GOOD_ANSWER for junk in GARBAGE]
+    since = client.mark()
+    pub.publish(DiagnosticArray(status=statuses))
+    assert client.controller_status(lambda v: v["message"] == "foreign", 10.0, since) is not None   # it went out
+    out, _, _ = run_path(client, circle((0.6, 0.45), 0.05, 30))
+    assert out["status"] == "ok"
+    client.node.destroy_publisher(pub)
+    assert running.procs["planner"].poll() is None
+    warnings = [line for line in running.log("planner").splitlines() if "ignoring a status named" in line]
+    assert len(warnings) == 1, warnings          # rate-limited: one line for the whole burst
 
 
 def test_late_subscriber_sees_the_last_result(system, domain_id):

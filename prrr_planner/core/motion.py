@@ -10,50 +10,15 @@ pose within ``END_TOLERANCE`` (m and rad).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from .execution.motion_check import MotionCheck, check_motion
+from .execution.state import RobotState  # also offered here: `from prrr_planner.core.motion import RobotState`
 from .execution.trajectory import JointTrajectory, build_trajectory
 
 END_TOLERANCE = 1e-6          # m and rad: the executed end pose against the path's last pose
-
-
-@dataclass(frozen=True)
-class RobotState:
-    """Where the robot is (or will be) when a motion begins.
-
-    Attributes
-    ----------
-    pose : (3,) platform pose x, y [m], φ [rad].
-    joints : (6,) λ_1..3 [m], θ_1..3 [rad], in ``RobotConfig.joint_names`` order.
-    velocities : (6,) joint velocities [m/s, rad/s]; zeros for a robot at rest.
-    """
-
-    pose: np.ndarray
-    joints: np.ndarray
-    velocities: np.ndarray = field(default_factory=lambda: np.zeros(6))
-
-    def __post_init__(self):
-        for name, shape in (("pose", (3,)), ("joints", (6,)), ("velocities", (6,))):
-            value = np.asarray(getattr(self, name), dtype=np.float64)
-            if value.shape != shape or not np.all(np.isfinite(value)):
-                raise ValueError(f"RobotState.{name} must be {shape} finite values; got {value!r}")
-            object.__setattr__(self, name, value)
-
-    @classmethod
-    def at_rest(cls, robot, pose=None) -> RobotState:
-        """The robot at rest at ``pose`` (3,) (default: the config's ``home_pose``) with every λ = 0.
-
-        θ is the inverse kinematics of the pose in the configured working mode; ValueError if the pose is
-        unreachable with λ = 0.
-        """
-        pose = np.asarray(robot.config.home_pose if pose is None else pose, dtype=np.float64).reshape(3)
-        ik = robot.inverse_kinematics(pose[None], np.zeros(3))
-        if not ik.feasible[0]:
-            raise ValueError(f"pose {pose.tolist()} is unreachable with every lambda = 0")
-        return cls(pose, np.r_[np.zeros(3), ik.theta[0]])
 
 
 @dataclass(frozen=True)

@@ -25,18 +25,12 @@ from nav_msgs.msg import Path
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
+from prrr_planner.nodes import protocol
 from prrr_planner.nodes.cdr import encode_path
-from prrr_planner.nodes.common import LATCHED
-from prrr_planner.nodes.controller_node import STATUS as CONTROLLER_STATUS
-from prrr_planner.nodes.planner_node import NODE_STATUS, PATH_STATUS
-
-RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-# Every outcome of a burst must reach the client: nothing dropped by a full reader history.
-EVERYTHING = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+from prrr_planner.nodes.common import EVERYTHING, LATCHED, TRAJECTORIES
 
 
 def ros_environment(domain_id: int | None = None) -> dict:
@@ -155,22 +149,24 @@ class PlannerClient:
         ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
         self.namespace = ns
         self.planner, self.controller = planner, controller
-        self.path_status, self.node_status = f"{ns}/{planner}: {PATH_STATUS}", f"{ns}/{planner}: {NODE_STATUS}"
-        self.controller_status_name = f"{ns}/{controller}: {CONTROLLER_STATUS}"
+        self.path_status = protocol.status_name(f"{ns}/{planner}", protocol.PATH_STATUS)
+        self.node_status = protocol.status_name(f"{ns}/{planner}", protocol.NODE_STATUS)
+        self.controller_status_name = protocol.status_name(f"{ns}/{controller}", protocol.EXECUTION_STATUS)
         self.inbox = defaultdict(Inbox)
         self.subscriptions = {}
         self.path_pub = self.node.create_publisher(Path, f"{ns}/{planner}/path", EVERYTHING)
         self.trajectory_pub = self.node.create_publisher(JointTrajectory, f"{ns}/{controller}/joint_trajectory",
-                                                         RELIABLE)
+                                                         TRAJECTORIES)
         self._sub(JointState, f"{ns}/{planner}/redundant_actuators", "actuators", LATCHED)
-        self._sub(JointTrajectory, f"{ns}/{controller}/joint_trajectory", "trajectory", RELIABLE)
+        # What the client observes it must see whole (no message dropped by a full history while it is busy).
+        self._sub(JointTrajectory, f"{ns}/{controller}/joint_trajectory", "trajectory", EVERYTHING)
         # The same as CDR bytes: arrival times without this client's own deserialization (latency figures).
         self.subscriptions["trajectory_raw"] = self.node.create_subscription(
-            JointTrajectory, f"{ns}/{controller}/joint_trajectory", self.inbox["trajectory_raw"].add, RELIABLE,
+            JointTrajectory, f"{ns}/{controller}/joint_trajectory", self.inbox["trajectory_raw"].add, EVERYTHING,
             raw=True)
         self._sub(DiagnosticArray, "/diagnostics", "diagnostics", EVERYTHING)
-        self._sub(PoseStamped, f"{ns}/{controller}/end_effector_pose", "pose", RELIABLE)
-        self._sub(JointState, f"{ns}/joint_states", "joint_states", RELIABLE)
+        self._sub(PoseStamped, f"{ns}/{controller}/end_effector_pose", "pose", EVERYTHING)
+        self._sub(JointState, f"{ns}/joint_states", "joint_states", EVERYTHING)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._spin = threading.Thread(target=self.executor.spin, daemon=True)
@@ -244,7 +240,7 @@ class PlannerClient:
 
         def match(arr):
             for s in arr.status:
-                values = {**_values(s), "message": s.message, "level": s.level}
+                values = {**protocol.values_of(s), "message": s.message, "level": s.level}
                 if s.name == name and predicate(values):
                     found.append(values)
                     return True
@@ -254,14 +250,14 @@ class PlannerClient:
 
     def outcome(self, stamp: tuple[int, int], timeout: float = 10.0) -> dict | None:
         """The planner's diagnostics values for the path with ``stamp``, or None."""
-        key = _stamp_key(stamp)
-        return self.status(self.path_status, lambda v: v.get("path_stamp") == key, timeout, 0)
+        key = protocol.stamp_key(*stamp)
+        return self.status(self.path_status, lambda v: v.get(protocol.PATH_STAMP) == key, timeout, 0)
 
     def outcomes(self, stamp: tuple[int, int]) -> list[dict]:
-        key = _stamp_key(stamp)
+        key = protocol.stamp_key(*stamp)
         with self.inbox["diagnostics"].event:
-            return [_values(s) for arr in self.inbox["diagnostics"].messages for s in arr.status
-                    if _values(s).get("path_stamp") == key]
+            statuses = [protocol.values_of(s) for arr in self.inbox["diagnostics"].messages for s in arr.status]
+        return [v for v in statuses if v.get(protocol.PATH_STAMP) == key]
 
     def mark(self) -> int:
         """The number of diagnostics received so far: pass it as ``since`` to look only at newer ones."""
@@ -279,18 +275,9 @@ class PlannerClient:
         self._spin.join(timeout=2.0)
 
 
-def _stamp_key(stamp: tuple[int, int]) -> str:
-    """How the planner's diagnostics name a path: its header stamp as 'sec.nanosec'."""
-    return f"{stamp[0]}.{stamp[1]:09d}"
-
-
 def _counts_reach(values: dict, least: dict) -> bool:
     """Whether a node status reports at least ``least[key]`` matched peers for every key."""
     try:
         return all(int(values[key]) >= n for key, n in least.items())
     except (KeyError, ValueError):
         return False
-
-
-def _values(status) -> dict:
-    return {kv.key: kv.value for kv in status.values}

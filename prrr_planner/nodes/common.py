@@ -9,19 +9,26 @@ fully qualified name and ``hardware_id`` the robot, so ``diagnostic_aggregator``
 
 from __future__ import annotations
 
+import os
+import sys
 from dataclasses import dataclass
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from prrr_planner.nodes.cdr import header_stamp
 from prrr_planner.nodes.conversions import status
+from prrr_planner.nodes.protocol import stamp_key, status_name
 
 # Commands and states: reliable, the last few.
 COMMANDS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+# Nothing dropped by a full history: for a reader that must see every message (a client's outcomes and
+# observations; a test's joint states).
+EVERYTHING = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 # Paths: every path DDS delivers must get an outcome, so none may be dropped by a full history; the
 # callback only enqueues, so the history drains as fast as it fills.
-PATHS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+PATHS = EVERYTHING
 # Trajectories take over at their stamps in order, so the controller takes each one (a short burst).
 TRAJECTORIES = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 # Outcomes come in bursts (one per path); a deep history keeps a burst from overwriting itself.
@@ -32,13 +39,27 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability
 
 @dataclass(frozen=True)
 class Param:
-    """One declared parameter: default, description (with units), and range or read-only."""
+    """One declared parameter: default, description (with units), range or read-only, and where it goes.
+
+    ``to`` names the settings field(s) its value sets, as ``"<group>.<field>"`` (a group such as
+    ``planner`` is one settings dataclass) or ``"<field>"``; the value is multiplied by ``scale`` on the
+    way (units: e.g. 1e-3 for ms -> s), and with ``zero_is_none`` a 0 means "off" (None).
+    """
 
     default: object
     description: str
     low: float | None = None
     high: float | None = None
     read_only: bool = False
+    to: str | tuple[str, ...] = ()
+    scale: float = 1.0
+    zero_is_none: bool = False
+
+    def setting(self, value):
+        """The settings value of parameter value ``value``."""
+        if self.zero_is_none and value == 0:
+            return None
+        return value * self.scale if self.scale != 1.0 else value
 
     def descriptor(self) -> ParameterDescriptor:
         d = ParameterDescriptor(description=self.description, read_only=self.read_only)
@@ -53,6 +74,22 @@ class Param:
 def declare(node, table: dict[str, Param]) -> dict:
     """Declare every parameter of ``table`` on ``node``; returns their values by name."""
     return {name: node.declare_parameter(name, p.default, p.descriptor()).value for name, p in table.items()}
+
+
+def settings_fields(table: dict[str, Param], values: dict) -> dict[str, dict]:
+    """The settings values of parameter ``values``, by group: ``{"planner": {"time_budget": 0.05, ...}, "": ...}``."""
+    groups: dict[str, dict] = {}
+    for name, p in table.items():
+        for target in (p.to,) if isinstance(p.to, str) else p.to:
+            group, _, field = target.rpartition(".")
+            groups.setdefault(group, {})[field] = p.setting(values[name])
+    return groups
+
+
+def stamp_key_of(data) -> str:
+    """The header stamp of a serialized message as the protocol's ``sec.nanosec`` key; '' if garbled."""
+    stamp = header_stamp(data)
+    return "" if stamp is None else stamp_key(*stamp)
 
 
 def robot_id(node, value: str) -> str:
@@ -70,7 +107,7 @@ class Diagnostics:
         self.publisher = node.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS)
 
     def name(self, what: str) -> str:
-        return f"{self.prefix}: {what}"
+        return status_name(self.prefix, what)
 
     def status(self, what: str, level: str, message: str, values: dict):
         return status(self.name(what), level, message, values, self.hardware_id)
@@ -83,6 +120,17 @@ class Diagnostics:
 
     def report(self, what: str, level: str, message: str, values: dict) -> None:
         self.publish([self.status(what, level, message, values)])
+
+
+def numba_cache_note() -> str | None:
+    """Where the compiled kernels are cached, for the start-up log; None when numba did not import.
+
+    Read after the core is imported (it imports numba when it can and exports the cache directory it
+    chose as ``NUMBA_CACHE_DIR``), so the nodes need not import the core's compiled-code switch.
+    """
+    if sys.modules.get("numba") is None:
+        return None
+    return os.environ.get("NUMBA_CACHE_DIR") or "no cache: every start compiles"
 
 
 def help_text(executable: str, summary: str, table: dict[str, Param], topics: list[tuple[str, str, str]]) -> str:

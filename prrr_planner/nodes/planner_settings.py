@@ -1,0 +1,116 @@
+"""The planner node's parameters and the one frozen settings object they make.
+
+Each row of :data:`PARAMETERS` names the settings field it sets and its unit scale (``*_ms`` -> s), so
+:func:`settings_from` is the only place where parameter values become settings; the node holds a
+:class:`PlannerNodeSettings` and swaps it whole when a parameter changes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from prrr_planner.core.motion import MotionSettings
+from prrr_planner.core.planner import PlannerSettings
+from prrr_planner.nodes.common import Param, settings_fields
+
+MS = 1e-3                     # ms -> s
+
+PARAMETERS = {
+    "robot_config": Param("", "robot.yaml path; '' = the shipped one", read_only=True, to="robot_config"),
+    "map_file": Param("", "radius map .npz; '' = shipped map for the config's r", read_only=True, to="map_file"),
+    "variant": Param("c/m", "u/s, c/s, u/m or c/m (unchanged/early-terminating fitness over all/optimization "
+                            "points)", to="planner.variant"),
+    "swarm_size": Param(40, "SPSO particles", 2, 1000, to="planner.swarm_size"),
+    "max_evaluations": Param(50_000, "criterion evaluations (FEs) per plan", 1, 100_000_000,
+                             to="planner.max_evaluations"),
+    "time_budget_ms": Param(50.0, "optimizer wall-clock budget per plan [ms]", 1.0, 60_000.0,
+                            to="planner.time_budget", scale=MS),
+    "stagnation": Param(8, "stop after this many iterations without improvement; 0 = off", 0, 100_000,
+                        to="planner.stagnation", zero_is_none=True),
+    "stagnation_tolerance": Param(1e-2, "smallest improvement of F that counts for 'stagnation'", 0.0, 1.0,
+                                  to="planner.stagnation_tol"),
+    "seed": Param(0, "seed of the optimizer's random generator (same seed, same plan)", 0, 2**31 - 1,
+                  to=("planner.seed", "motion.seed")),
+    "cartesian_speed_mps": Param(0.1, "platform speed along the path [m/s]", 1e-3, 5.0, to="motion.cartesian_speed"),
+    "reconfiguration_speed_mps": Param(0.05, "largest prismatic speed while reconfiguring [m/s]", 1e-3, 2.0,
+                                       to="motion.reconfiguration_speed"),
+    "min_dexterity": Param(0.05, "motions below this dexterity anywhere are refused [0..1]", 0.0, 1.0,
+                           to="planner.min_dexterity"),
+    "motion_substeps": Param(4, "samples of the continuous motion checked between waypoints", 1, 100,
+                             to="motion.substeps"),
+    "reconfiguration_budget_ms": Param(50.0, "time for the search of a safe reconfiguration when no straight "
+                                             "line to the path start is safe [ms]", 1.0, 10_000.0,
+                                       to="motion.reconfiguration_budget", scale=MS),
+    "takeover_lead_ms": Param(100.0, "a new trajectory takes over this long after it is planned [ms]", 1.0,
+                              10_000.0, to="takeover_lead", scale=MS),
+    "max_state_age_s": Param(0.5, "joint states older than this are never used [s]", 0.01, 60.0,
+                             to="max_state_age"),
+    "confirm_with_controller": Param(True, "report ok only once the controller's diagnostics accept the "
+                                           "trajectory; false next to a controller that publishes none "
+                                           "(ros2_control's joint_trajectory_controller)",
+                                     to="confirm_with_controller"),
+    "controller_name": Param("prrr_controller", "controller node name; trajectories go to "
+                                                "<name>/joint_trajectory (relative)", read_only=True,
+                             to="controller_name"),
+    "frame_id": Param("prrr_base", "frame id paths must be given in", to="frame_id"),
+    "max_poses": Param(10_000, "longest accepted path [poses]", 2, 1_000_000, to="planner.max_poses"),
+    "max_path_length_m": Param(100.0, "longest accepted path [m]; bounds the planning work", 0.01, 1_000.0,
+                               to="planner.max_path_length"),
+    "robot_id": Param("", "this robot's name in diagnostics (hardware_id); '' = the namespace, or 'prrr'",
+                      read_only=True, to="robot_id"),
+}
+TOPICS = [("in", "~/path", "nav_msgs/Path"), ("out", "~/redundant_actuators", "sensor_msgs/JointState"),
+          ("out", "<controller_name>/joint_trajectory", "trajectory_msgs/JointTrajectory"),
+          ("out", "~/markers", "visualization_msgs/MarkerArray"),
+          ("out", "/diagnostics", "diagnostic_msgs/DiagnosticArray"),
+          ("in", "joint_states", "sensor_msgs/JointState"),
+          ("in", "<controller_name>/end_effector_pose", "geometry_msgs/PoseStamped")]
+
+
+@dataclass(frozen=True)
+class PlannerNodeSettings:
+    """Everything the planner node's parameters decide (units: s, m).
+
+    Attributes
+    ----------
+    planner, motion : the core's settings of the plan and of the motion built from it.
+    takeover_lead : s from the end of a plan to the take-over of its trajectory.
+    max_state_age : s; older joint states are never used.
+    confirm_with_controller : report ok only once the controller accepted the trajectory.
+    frame_id, controller_name, robot_config, map_file, robot_id : as the parameters of the same names.
+    """
+
+    planner: PlannerSettings
+    motion: MotionSettings
+    takeover_lead: float
+    max_state_age: float
+    confirm_with_controller: bool
+    frame_id: str
+    controller_name: str
+    robot_config: str
+    map_file: str
+    robot_id: str
+
+    def __post_init__(self):
+        if not isinstance(self.frame_id, str) or not self.frame_id:
+            raise ValueError("frame_id must be a non-empty frame name")
+
+    @property
+    def takeover_lead_ns(self) -> int:
+        return round(self.takeover_lead * 1e9)
+
+
+def settings_from(values: dict) -> PlannerNodeSettings:
+    """The settings of parameter ``values`` (by name); ValueError or TypeError when they are invalid."""
+    groups = settings_fields(PARAMETERS, values)
+    return PlannerNodeSettings(planner=PlannerSettings(**groups.pop("planner")),
+                               motion=MotionSettings(**groups.pop("motion")), **groups.pop(""))
+
+
+def check_values(values: dict) -> str:
+    """'' if the parameter values make valid settings, else the reason."""
+    try:
+        settings_from(values)
+    except (ValueError, TypeError) as exc:
+        return str(exc)
+    return ""
