@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import queue
 import threading
+import time
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -98,11 +99,15 @@ class ControllerNode(Node):
         self._validator = threading.Thread(target=self._validate_loop, name="prrr_controller_validator", daemon=True)
         self._validator.start()
         self.rate_hz = values["rate_hz"]
-        self.create_timer(1.0 / self.rate_hz, self._tick)
+        # Joint states come from a thread of their own, not from an executor timer: the executor also
+        # takes trajectories, parameter requests and the 1 Hz status, and nothing of that may delay a tick.
+        self._stop = threading.Event()
+        self._ticker = threading.Thread(target=self._tick_loop, name="prrr_controller_ticks", daemon=True)
         self.create_timer(1.0, self._diagnose)
         self.add_on_set_parameters_callback(self._on_parameters)
         self._publish_markers(self.sim.snapshot())
         RedundancyPlanner.warm_up()            # compile (first start) or load the validation kernels now
+        self._ticker.start()
         self.get_logger().info(f"ready: {len(self.names)} joints, home pose {self.sim.pose.tolist()}; trajectories "
                                f"on {self.sub_trajectory.topic_name}, joint states on {self.pub_joints.topic_name}")
 
@@ -155,6 +160,26 @@ class ControllerNode(Node):
                                 f"{times[-1]:.3f} s", {**self._values(), **answer})
 
     # -- execution --------------------------------------------------------------------------------
+    def _tick_loop(self) -> None:
+        """Tick at ``rate_hz`` on the monotonic clock until the node is destroyed (late ticks are not repeated)."""
+        period, due = 1.0 / self.rate_hz, time.monotonic()
+        while not self._stop.is_set():
+            due += period
+            left = due - time.monotonic()
+            if left > 0.0:
+                self._stop.wait(left)
+            else:
+                due = time.monotonic()          # behind (a loaded machine): the next tick is one period on
+            if self._stop.is_set() or not self.context.ok():
+                return
+            try:
+                self._tick()
+            except Exception as exc:            # a tick that fails must not end the joint states
+                if not self.context.ok():       # shutting down: publishing on a closed context fails
+                    return
+                self.get_logger().error(f"tick: internal error {type(exc).__name__}: {exc}",
+                                        throttle_duration_sec=5.0)
+
     def _tick(self) -> None:
         now = self._now_ns()
         step = self.sim.step(now)
@@ -195,7 +220,10 @@ class ControllerNode(Node):
             "pose_subscribers": self.pub_pose.get_subscription_count()})
 
     def destroy_node(self):
+        self._stop.set()
         self._inbox.put(None)
+        if self._ticker.is_alive():
+            self._ticker.join(timeout=2.0)
         self._validator.join(timeout=2.0)
         return super().destroy_node()
 
