@@ -23,14 +23,18 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
 from prrr_planner.nodes import cdr  # noqa: E402
+from prrr_planner.nodes.cdr import path as cdr_path  # noqa: E402
+from prrr_planner.nodes.cdr import trajectory as cdr_trajectory  # noqa: E402
 from prrr_planner.nodes.conversions import (  # noqa: E402
     MessageError,
     duration,
-    joint_trajectory_arrays,
     path_arrays,
     path_to_poses,
     poses_from_path_arrays,
     poses_to_path,
+)
+from prrr_planner.nodes.trajectory_messages import (  # noqa: E402
+    joint_trajectory_arrays,
     trajectory_arrays,
     trajectory_msg,
 )
@@ -81,9 +85,9 @@ def _same_path(a, b) -> None:
 def fallbacks(monkeypatch):
     """Count the decoders' falls back to rclpy."""
     calls = []
-    for name in ("_rclpy_path", "_rclpy_trajectory"):
-        real = getattr(cdr, name)
-        monkeypatch.setattr(cdr, name, lambda data, real=real, name=name: calls.append(name) or real(data))
+    for module, name in ((cdr_path, "_rclpy_path"), (cdr_trajectory, "_rclpy_trajectory")):
+        real = getattr(module, name)
+        monkeypatch.setattr(module, name, lambda data, real=real, name=name: calls.append(name) or real(data))
     return calls
 
 
@@ -348,7 +352,7 @@ def test_decode_joint_trajectory_reorders_and_keeps_the_stamp():
 def test_too_many_points_are_refused_before_the_points_are_decoded(monkeypatch):
     data = cdr.encode_joint_trajectory(NAMES, [0.1, 0.2, 0.3, 0.4], np.zeros((4, 6)), np.zeros((4, 6)), "f")
     assert len(cdr.decode_joint_trajectory(data, NAMES, LO, HI, 4).times) == 4
-    monkeypatch.setattr(cdr, "_trajectory_points", lambda *a: pytest.fail("points decoded"))
+    monkeypatch.setattr(cdr_trajectory, "_trajectory_points", lambda *a: pytest.fail("points decoded"))
     with pytest.raises(MessageError, match="trajectory has 4 points, more than max_waypoints = 3"):
         cdr.decode_joint_trajectory(data, NAMES, LO, HI, 3)
 
@@ -360,7 +364,7 @@ def test_truncated_trajectory_bytes_are_refused(regular):
     if not regular:
         msg.points[1].accelerations = [0.0] * 6
     data = serialize_message(msg)
-    data = data[:cdr._trajectory_extent(memoryview(data)[4:], "<", "") + 4]   # rclpy adds spare bytes
+    data = data[:cdr_trajectory._trajectory_extent(memoryview(data)[4:], "<", "") + 4]   # rclpy adds spare bytes
     cdr.decode_joint_trajectory(data, NAMES, LO, HI)
     for cut in range(len(data)):
         with pytest.raises(MessageError, match="garbled trajectory_msgs/JointTrajectory"):

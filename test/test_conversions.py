@@ -19,17 +19,15 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E
 from prrr_planner.nodes.conversions import (  # noqa: E402
     MessageError,
     PathArrays,
-    TrajectoryCommand,
     duration,
     duration_parts,
     path_arrays,
     path_to_poses,
     poses_from_path_arrays,
     poses_to_path,
-    trajectory_arrays,
-    trajectory_msg,
     yaw_from_quaternion,
 )
+from prrr_planner.nodes.trajectory_messages import TrajectoryCommand, trajectory_arrays, trajectory_msg  # noqa: E402
 from prrr_planner.tools.paths import circle  # noqa: E402
 
 NAMES = ("prismatic_1", "prismatic_2", "prismatic_3", "revolute_1", "revolute_2", "revolute_3")

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import threading
 import time
-from dataclasses import dataclass
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -55,10 +54,10 @@ from prrr_planner.nodes.common import (
     help_text,
     numba_cache_note,
     robot_id,
-    stamp_key_of,
 )
 from prrr_planner.nodes.conversions import MessageError, poses_from_path_arrays, yaw_from_quaternion
 from prrr_planner.nodes.markers import plan_markers
+from prrr_planner.nodes.path_outcome import PathJob, job_values, ok_figures, plan_figures
 from prrr_planner.nodes.planner_settings import PARAMETERS, TOPICS, PlannerNodeSettings, check_values, settings_from
 from prrr_planner.nodes.spin import run
 from prrr_planner.resources import default_map, default_robot_yaml
@@ -77,20 +76,6 @@ class _Refusal(Exception):  # noqa: N818 - internal: a path refused after its pl
     def __init__(self, reason: str, plan: Plan | None):
         super().__init__(reason)
         self.plan = plan
-
-
-@dataclass(frozen=True)
-class _Job:
-    """A received path: its sequence number, its CDR bytes, and when it arrived (perf_counter, s)."""
-
-    seq: int
-    data: bytes
-    received: float
-
-    @property
-    def stamp(self) -> str:
-        """Its header stamp as the protocol's ``sec.nanosec`` key (its outcome names it); '' if garbled."""
-        return stamp_key_of(self.data)
 
 
 class PlannerNode(Node):
@@ -130,7 +115,7 @@ class PlannerNode(Node):
         self._joints = None                      # (JointReading without pose, received monotonic s)
         self._pose = None                        # (3,) last reported platform pose
         self._cond = threading.Condition()
-        self._pending: list[_Job] = []           # not yet planned, oldest first
+        self._pending: list[PathJob] = []           # not yet planned, oldest first
         self._sequence = 0
         self._answered = 0
         self._busy = False
@@ -242,7 +227,7 @@ class PlannerNode(Node):
     def _on_path(self, data: bytes) -> None:
         with self._cond:                          # only enqueue: the worker decodes and plans
             self._sequence += 1
-            self._pending.append(_Job(self._sequence, data, time.perf_counter()))
+            self._pending.append(PathJob(self._sequence, data, time.perf_counter()))
             self._cond.notify()
 
     # -- planning ---------------------------------------------------------------------------------
@@ -268,18 +253,18 @@ class PlannerNode(Node):
                 with self._cond:
                     self._busy = False
 
-    def _supersede(self, older: list[_Job], newest: int) -> None:
+    def _supersede(self, older: list[PathJob], newest: int) -> None:
         """One outcome for each path replaced by a newer one before it was planned (one message)."""
         message = f"superseded by path {newest} before it was planned"
         outcome = protocol.Outcome.SUPERSEDED
         statuses = [self.diagnostics.status(protocol.PATH_STATUS, outcome.level, message,
-                                            _outcome(job, outcome, message)) for job in older]
+                                            job_values(job, outcome, message)) for job in older]
         with self._cond:
             self._answered += len(older)
         self.diagnostics.publish(statuses)
         self.get_logger().info(f"paths {older[0].seq}..{older[-1].seq} ({len(older)}) superseded by path {newest}")
 
-    def _handle(self, job: _Job, planner: RedundancyPlanner, settings: PlannerNodeSettings) -> None:
+    def _handle(self, job: PathJob, planner: RedundancyPlanner, settings: PlannerNodeSettings) -> None:
         """Decode -> where the robot is (tracker) -> plan and motion -> publish -> the controller's answer."""
         marks = [time.perf_counter()]
         try:
@@ -299,7 +284,7 @@ class PlannerNode(Node):
         except _Refusal as exc:
             self._report(job, protocol.Outcome.ERROR, str(exc), exc.plan)
             return
-        self._report(job, protocol.Outcome.OK, motion.message, plan, extra=_figures(job, marks, motion, start_ns))
+        self._report(job, protocol.Outcome.OK, motion.message, plan, extra=ok_figures(job, marks, motion, start_ns))
         self.pub_markers.publish(plan_markers(self.robot, plan, self.map.delta, settings.frame_id,
                                               self.get_clock().now().to_msg()))
 
@@ -332,7 +317,7 @@ class PlannerNode(Node):
     def _publish(self, plan: Plan, motion: Motion, start_ns: int, settings: PlannerNodeSettings) -> None:
         cfg, traj = self.robot.config, motion.trajectory
         free = [cfg.prismatic_joints[i] for i in self.robot.free_actuators]
-        # Encoded with numpy and published as CDR bytes: rclpy's message objects cost ~40x more.
+        # Encoded with numpy and published as CDR bytes: building rclpy message objects costs far more.
         self.pub_actuators.publish(encode_joint_state(free, plan.q_r, None, settings.frame_id,
                                                       self.get_clock().now().to_msg()))
         self.pub_trajectory.publish(encode_joint_trajectory(cfg.joint_names, traj.times, traj.positions,
@@ -375,11 +360,11 @@ class PlannerNode(Node):
                        "diagnostics_subscribers": self.diagnostics.publisher.get_subscription_count()})
         self.diagnostics.report(protocol.NODE_STATUS, "ok", state, values)
 
-    def _report(self, job: _Job, outcome: protocol.Outcome, message: str, plan: Plan | None, extra=None) -> None:
+    def _report(self, job: PathJob, outcome: protocol.Outcome, message: str, plan: Plan | None, extra=None) -> None:
         """The one outcome of path ``job``: diagnostics and one log line."""
-        values = _outcome(job, outcome, "" if outcome is protocol.Outcome.OK else message)
+        values = job_values(job, outcome, "" if outcome is protocol.Outcome.OK else message)
         if plan is not None:
-            values.update(_plan_figures(plan))
+            values.update(plan_figures(plan))
         values.update(extra or {})
         if outcome is protocol.Outcome.OK:
             self.get_logger().info(f"path {job.seq} ok: q_r = [{values['q_r']}] m, planning "
@@ -397,30 +382,6 @@ class PlannerNode(Node):
             self._cond.notify()
         self._worker.join(timeout=2.0)
         return super().destroy_node()
-
-
-def _outcome(job: _Job, outcome: protocol.Outcome, reason: str) -> dict:
-    return protocol.outcome_values(job.seq, job.stamp, outcome, reason)
-
-
-def _plan_figures(plan: Plan) -> dict:
-    return {"planning_time_ms": f"{plan.elapsed_s * 1e3:.3f}", "evaluations": plan.evaluations,
-            "iterations": plan.iterations, "optimization_points": len(plan.optimization_points),
-            "trajectory_points": len(plan.trajectory_points), "reduced_objective": f"{plan.reduced_objective:.6f}",
-            "objective": f"{plan.objective:.6f}", "q_r": " ".join(f"{v:.6f}" for v in plan.q_r),
-            "variant": plan.variant}
-
-
-def _figures(job: _Job, marks: list[float], motion: Motion, start_ns: int) -> dict:
-    """The figures of an ok outcome; ``marks``: handling began, state, plan, motion, published, answered."""
-    traj = motion.trajectory
-    return {"handling_time_ms": f"{(marks[-1] - marks[0]) * 1e3:.3f}",
-            "queued_ms": f"{(marks[0] - job.received) * 1e3:.3f}",
-            # where the time went: message in -> robot state -> plan -> motion -> published -> controller's answer
-            "time_split_ms": " ".join(f"{(b - a) * 1e3:.2f}" for a, b in zip(marks, marks[1:])),
-            "trajectory_points_sent": len(traj.times), "trajectory_duration_s": f"{traj.duration:.3f}",
-            protocol.TRAJECTORY_STAMP: protocol.ns_key(start_ns),
-            "motion_min_dexterity": f"{motion.check.min_dexterity:.4f}"}
 
 
 HELP = help_text("planner_node", "Plans the redundant actuators q_r of the 3(P)RRR for each path (Niemann et al., "

@@ -42,13 +42,8 @@ def cases(poses: int, points: int):
     from trajectory_msgs.msg import JointTrajectory
 
     from prrr_planner.nodes import cdr
-    from prrr_planner.nodes.conversions import (
-        path_to_poses,
-        poses_from_path_arrays,
-        poses_to_path,
-        trajectory_arrays,
-        trajectory_msg,
-    )
+    from prrr_planner.nodes.conversions import path_to_poses, poses_from_path_arrays, poses_to_path
+    from prrr_planner.nodes.trajectory_messages import trajectory_arrays, trajectory_msg
     from prrr_planner.tools.paths import circle
 
     names = ("prismatic_1", "prismatic_2", "prismatic_3", "revolute_1", "revolute_2", "revolute_3")

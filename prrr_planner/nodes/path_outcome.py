@@ -1,0 +1,50 @@
+"""The planner's outcome of one path: the received path, and the values its one status reports."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from prrr_planner.core.motion import Motion
+from prrr_planner.core.planner import Plan
+from prrr_planner.nodes import protocol
+from prrr_planner.nodes.common import stamp_key_of
+
+
+@dataclass(frozen=True)
+class PathJob:
+    """A received path: its sequence number, its CDR bytes, and when it arrived (perf_counter, s)."""
+
+    seq: int
+    data: bytes
+    received: float
+
+    @property
+    def stamp(self) -> str:
+        """Its header stamp as the protocol's ``sec.nanosec`` key (its outcome names it); '' if garbled."""
+        return stamp_key_of(self.data)
+
+
+def job_values(job: PathJob, outcome: protocol.Outcome, reason: str) -> dict:
+    """The values that name the outcome of ``job``."""
+    return protocol.outcome_values(job.seq, job.stamp, outcome, reason)
+
+
+def plan_figures(plan: Plan) -> dict:
+    """The figures of a plan (an ok or refused outcome with a plan reports them)."""
+    return {"planning_time_ms": f"{plan.elapsed_s * 1e3:.3f}", "evaluations": plan.evaluations,
+            "iterations": plan.iterations, "optimization_points": len(plan.optimization_points),
+            "trajectory_points": len(plan.trajectory_points), "reduced_objective": f"{plan.reduced_objective:.6f}",
+            "objective": f"{plan.objective:.6f}", "q_r": " ".join(f"{v:.6f}" for v in plan.q_r),
+            "variant": plan.variant}
+
+
+def ok_figures(job: PathJob, marks: list[float], motion: Motion, start_ns: int) -> dict:
+    """The figures of an ok outcome; ``marks``: handling began, state, plan, motion, published, answered."""
+    traj = motion.trajectory
+    return {"handling_time_ms": f"{(marks[-1] - marks[0]) * 1e3:.3f}",
+            "queued_ms": f"{(marks[0] - job.received) * 1e3:.3f}",
+            # where the time went: message in -> robot state -> plan -> motion -> published -> controller's answer
+            "time_split_ms": " ".join(f"{(b - a) * 1e3:.2f}" for a, b in zip(marks, marks[1:])),
+            "trajectory_points_sent": len(traj.times), "trajectory_duration_s": f"{traj.duration:.3f}",
+            protocol.TRAJECTORY_STAMP: protocol.ns_key(start_ns),
+            "motion_min_dexterity": f"{motion.check.min_dexterity:.4f}"}
