@@ -270,9 +270,9 @@ class PlannerClient:
 
     def close(self) -> None:
         self.executor.shutdown()
+        self._spin.join(timeout=2.0)            # before the node's handles go: the spin thread may still use them
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
-        self._spin.join(timeout=2.0)
 
 
 def _counts_reach(values: dict, least: dict) -> bool:
