@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .execution.limit_check import limits_exceeded
 from .execution.motion_check import MotionCheck, check_motion
 from .execution.reconfiguration import Reconfiguration
 from .execution.settings import MotionSettings
@@ -70,8 +71,12 @@ def motion_for_plan(planner, plan, start: RobotState, motion: MotionSettings | N
     if not plan.success:
         return Motion(plan, None, None, False, plan.message)
     robot, min_dex, compiled = planner.robot, planner.settings.min_dexterity, planner.compiled
-    result = build_trajectory(robot, plan, start, motion, min_dexterity=min_dex, spacing=planner.map.delta,
-                              compiled=compiled)
+    limits = motion.joint_limits if motion.joint_limits is not None else robot.config.motion_limits
+    if limits is None:
+        return Motion(plan, None, None, False, "no joint limits: add joint_limits (max_velocity, max_acceleration "
+                                               "per joint) to robot.yaml or the planner's parameters")
+    result = build_trajectory(robot, plan, start, motion, limits=limits, min_dexterity=min_dex,
+                              spacing=planner.map.delta, compiled=compiled)
     reconf = result.reconfiguration
     if not result.success:
         return Motion(plan, None, None, False, result.message, reconf)
@@ -83,6 +88,9 @@ def motion_for_plan(planner, plan, start: RobotState, motion: MotionSettings | N
                          compiled=compiled)
     if not check.ok:
         return Motion(plan, None, check, False, f"the motion between waypoints is not safe: {check.reason}", reconf)
+    beyond = limits_exceeded(traj, limits)
+    if beyond:
+        return Motion(plan, None, check, False, f"the motion exceeds a joint limit: {beyond}", reconf)
     goal = plan.trajectory_points[-1]
     dxy, dphi = _end_error(check.end_pose, goal)
     if dxy > END_TOLERANCE or dphi > END_TOLERANCE:

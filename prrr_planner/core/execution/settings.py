@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..kinematics.limits import JointLimits
+
 
 @dataclass(frozen=True)
 class MotionSettings:
@@ -13,13 +15,16 @@ class MotionSettings:
 
     Attributes
     ----------
-    cartesian_speed : platform speed along the path, m/s (rotation counted as L·φ̇).
-    reconfiguration_speed : largest prismatic speed while reconfiguring, m/s.
+    cartesian_speed : largest platform speed, m/s (rotation counted as L·φ̇); the joints' limits may
+        make the motion slower.
+    reconfiguration_speed : largest prismatic speed while reconfiguring, m/s (below the rails' own limit).
     substeps : samples of the continuous motion checked between consecutive waypoints.
     reconfiguration_budget : wall-clock budget of the reconfiguration search when no straight line
         to the path start is safe, s (see :func:`~prrr_planner.core.execution.reconfiguration.search`).
     seed : seed of the search's numpy Generator (the same seed and a search that ends within the
         budget give the same motion).
+    joint_limits : velocity, acceleration and jerk limits of the joints; None for the robot's own
+        (robot.yaml ``joint_limits``). Without limits no motion is timed.
     """
 
     cartesian_speed: float = 0.1
@@ -27,6 +32,7 @@ class MotionSettings:
     substeps: int = 4
     reconfiguration_budget: float = 0.05
     seed: int | None = 0
+    joint_limits: JointLimits | None = None
 
     def __post_init__(self):
         problems = []

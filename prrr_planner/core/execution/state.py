@@ -21,14 +21,16 @@ class RobotState:
     pose : (3,) platform pose x, y [m], φ [rad].
     joints : (6,) λ_1..3 [m], θ_1..3 [rad], in ``RobotConfig.joint_names`` order.
     velocities : (6,) joint velocities [m/s, rad/s]; zeros for a robot at rest.
+    accelerations : (6,) joint accelerations [m/s², rad/s²]; zeros for a robot at rest.
     """
 
     pose: np.ndarray
     joints: np.ndarray
     velocities: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    accelerations: np.ndarray = field(default_factory=lambda: np.zeros(6))
 
     def __post_init__(self):
-        for name, shape in (("pose", (3,)), ("joints", (6,)), ("velocities", (6,))):
+        for name, shape in (("pose", (3,)), ("joints", (6,)), ("velocities", (6,)), ("accelerations", (6,))):
             value = np.asarray(getattr(self, name), dtype=np.float64)
             if value.shape != shape or not np.all(np.isfinite(value)):
                 raise ValueError(f"RobotState.{name} must be {shape} finite values; got {value!r}")

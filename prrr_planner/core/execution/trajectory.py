@@ -10,17 +10,21 @@ a search (core/execution/reconfiguration.py) within a time budget. Joint order i
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline, make_interp_spline
 
+from ..kinematics.limits import JointLimits
 from ..kinematics.robot import Robot
 from .reconfiguration import Reconfiguration, search
 from .settings import MotionSettings
+from .stop import smooth_stop
+from .timing import path_parameter, path_speed_limit, quintic_coefficients, time_optimal
 
-_MIN_SEGMENT_S = 0.1          # shortest reconfiguration, s
+CORNER_COS = np.cos(np.deg2rad(20.0))   # a turn sharper than this between two steps is a corner
 
 
 @dataclass(frozen=True)
@@ -31,11 +35,41 @@ class JointSample:
     ----------
     positions, velocities : (n, 6) λ in m and m/s, θ in rad and rad/s.
     segment : (n,) int, index i of the waypoints i, i + 1 being interpolated (clipped to the ends).
+    accelerations : (n, 6) m/s² and rad/s² (the spline's second derivative; 0 for straight lines).
     """
 
     positions: np.ndarray
     velocities: np.ndarray
     segment: np.ndarray
+    accelerations: np.ndarray | None = None
+
+
+class QuinticSpline:
+    """The piecewise quintic through positions, velocities and accelerations at the knots (C2).
+
+    Evaluated like scipy's splines: ``spline(t, nu)`` is the ``nu``-th derivative (0, 1, 2) at times
+    ``t`` (n,), shape (n, joints); times outside the knots take the nearest segment's polynomial.
+    """
+
+    def __init__(self, times, positions, velocities, accelerations):
+        self.times = np.asarray(times, dtype=np.float64)
+        T = np.diff(self.times)[:, None]
+        p, v, a = (np.asarray(x, dtype=np.float64) for x in (positions, velocities, accelerations))
+        V0, A0, b3, b4, b5 = quintic_coefficients(T, p[:-1], v[:-1], a[:-1], p[1:], v[1:], a[1:])
+        self._p0, self._T = p[:-1], T
+        self._c = (V0, 0.5 * A0, b3, b4, b5)             # P(τ) = p0 + Σ c_k τ^(k+1), τ = (t - t_i) / T
+
+    def __call__(self, t, nu: int = 0) -> np.ndarray:
+        t = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        i = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, len(self.times) - 2)
+        T = self._T[i]
+        tau = (t - self.times[i])[:, None] / T
+        c1, c2, c3, c4, c5 = (c[i] for c in self._c)
+        if nu == 0:
+            return self._p0[i] + tau * (c1 + tau * (c2 + tau * (c3 + tau * (c4 + tau * c5))))
+        if nu == 1:
+            return (c1 + tau * (2 * c2 + tau * (3 * c3 + tau * (4 * c4 + tau * 5 * c5)))) / T
+        return (2 * c2 + tau * (6 * c3 + tau * (12 * c4 + tau * 20 * c5))) / (T * T)
 
 
 @dataclass(frozen=True)
@@ -48,6 +82,8 @@ class JointTrajectory:
     positions : (T, 6) λ_1..3 in m, θ_1..3 in rad (θ continuous, not wrapped).
     velocities : (T, 6) m/s and rad/s, or None: then the waypoints are joined by straight lines
         (joint_trajectory_controller's rule for trajectories without velocities).
+    accelerations : (T, 6) m/s² and rad/s², or None. With velocities and accelerations each segment is
+        the quintic through both ends (the controller's rule then); with velocities only, the cubic.
     poses : (T, 3) platform pose at each waypoint (x, y, φ), or None where unknown (a received one).
     reconfiguration_points : number of leading waypoints that belong to the reconfiguration.
     min_dexterity : lowest dexterity over all waypoints (NaN where unknown).
@@ -59,11 +95,14 @@ class JointTrajectory:
     poses: np.ndarray | None = None
     reconfiguration_points: int = 0
     min_dexterity: float = float("nan")
+    accelerations: np.ndarray | None = None
 
     @cached_property
     def _spline(self):
         if len(self.times) < 2:
             return None
+        if self.velocities is not None and self.accelerations is not None:
+            return QuinticSpline(self.times, self.positions, self.velocities, self.accelerations)
         if self.velocities is None:
             return make_interp_spline(self.times, self.positions, k=1, axis=0)
         return CubicHermiteSpline(self.times, self.positions, self.velocities, axis=0)
@@ -76,30 +115,36 @@ class JointTrajectory:
     def sample(self, t) -> JointSample:
         """Positions and velocities at times ``t`` (scalar or (n,)), s from the start.
 
-        Cubic Hermite through positions and velocities (scipy's CubicHermiteSpline), or straight
-        lines without velocities. Before the start it holds the first waypoint, after the end the
-        last one, at rest.
+        The quintic through positions, velocities and accelerations (:class:`QuinticSpline`), the cubic
+        Hermite through positions and velocities (scipy's CubicHermiteSpline), or straight lines
+        without velocities: the controller's rules. Before the start it holds the first waypoint,
+        after the end the last one, at rest.
         """
         t = np.atleast_1d(np.asarray(t, dtype=np.float64))
         segment = np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, max(len(self.times) - 2, 0))
         if self._spline is None:
             n = len(t)
-            return JointSample(np.repeat(self.positions[:1], n, axis=0), np.zeros((n, 6)), segment)
+            return JointSample(np.repeat(self.positions[:1], n, axis=0), np.zeros((n, 6)), segment, np.zeros((n, 6)))
         tc = np.clip(t, self.times[0], self.times[-1])
         pos = self._spline(tc)
         vel = self._spline(tc, 1)
+        acc = self._spline(tc, 2)
         # A joint at rest at both ends of a segment stays exactly put (the spline would add rounding,
         # e.g. a locked actuator at its stroke end would drift past it by 1e-17 m).
         p0, p1 = self.positions[segment], self.positions[segment + 1]
         still = p0 == p1
         if self.velocities is not None:
             still &= (self.velocities[segment] == 0) & (self.velocities[segment + 1] == 0)
+        if self.accelerations is not None:
+            still &= (self.accelerations[segment] == 0) & (self.accelerations[segment + 1] == 0)
         pos = np.where(still, p0, pos)
         vel = np.where(still, 0.0, vel)
+        acc = np.where(still, 0.0, acc)
         outside = (t < self.times[0]) | (t >= self.times[-1])
         pos[t >= self.times[-1]] = self.positions[-1]
         vel[outside] = 0.0
-        return JointSample(pos, vel, segment)
+        acc[outside] = 0.0
+        return JointSample(pos, vel, segment, acc)
 
 
 @dataclass(frozen=True)
@@ -121,31 +166,74 @@ def _unwrap_from(theta: np.ndarray, start: np.ndarray) -> np.ndarray:
     return np.unwrap(np.vstack([first, theta]), axis=0)[1:]
 
 
-def _timing(poses: np.ndarray, lambdas: np.ndarray, cartesian_speed: float, reconfiguration_speed: float,
-            length: float) -> np.ndarray:
-    """Waypoint times from platform motion (at the Cartesian speed, rotation scaled by L) and actuator motion."""
-    dpose = np.diff(poses, axis=0)
-    cart = np.sqrt(dpose[:, 0] ** 2 + dpose[:, 1] ** 2 + (length * dpose[:, 2]) ** 2) / cartesian_speed
-    act = np.abs(np.diff(lambdas, axis=0)).max(axis=1) / reconfiguration_speed
-    return np.r_[0.0, np.cumsum(np.maximum(cart, act))]
+def pieces_at_corners(c: np.ndarray, corner: float = CORNER_COS) -> list[slice]:
+    """Index ranges of ``c`` (N, d) between corners, each piece sharing its end with the next.
+
+    A corner is a sample where consecutive steps turn by more than ``arccos(corner)``: a spline through
+    it would overshoot (a locked actuator past its stroke end, the platform off the path), so the
+    robot comes to rest there instead. Samples that do not move are dropped first by the caller.
+    """
+    steps = np.diff(c, axis=0)
+    norm = np.linalg.norm(steps, axis=1)
+    cos = (steps[:-1] * steps[1:]).sum(axis=1) / np.maximum(norm[:-1] * norm[1:], 1e-300)
+    cuts = np.flatnonzero(cos < corner) + 1
+    ends = np.r_[0, cuts, len(c) - 1]
+    return [slice(int(i), int(j) + 1) for i, j in zip(ends[:-1], ends[1:]) if j > i]
 
 
-def _velocities(times: np.ndarray, positions: np.ndarray) -> np.ndarray:
-    """Finite-difference velocities of one segment, at rest at both of its ends."""
-    v = np.gradient(positions, times, axis=0) if len(times) > 2 else np.zeros_like(positions)
-    if len(times) > 2:
-        # A joint that does not move on either side of a waypoint has velocity exactly 0 there
-        # (the non-uniform gradient leaves rounding, which would drift a locked actuator).
-        still = np.diff(positions, axis=0) == 0
-        v[1:-1][still[:-1] & still[1:]] = 0.0
-    if len(v):
-        v[0] = v[-1] = 0.0
-    return v
+def _capped(limits: JointLimits, prismatic_speed: float) -> JointLimits:
+    """``limits`` with the rails' velocity limit at most ``prismatic_speed`` m/s."""
+    vmax = limits.max_velocity.copy()
+    vmax[:3] = np.minimum(vmax[:3], prismatic_speed)
+    vmax.setflags(write=False)
+    has = limits.has_velocity_limits | np.r_[True, True, True, False, False, False]
+    has.setflags(write=False)
+    return dataclasses.replace(limits, max_velocity=vmax, has_velocity_limits=has)
 
 
-def build_trajectory(robot: Robot, plan, start, settings: MotionSettings, *, min_dexterity: float,
-                     spacing: float = 0.005, compiled: bool | None = None) -> TrajectoryResult:
-    """Reconfiguration + path, all six joints, for a plan from the robot's state at the start.
+def timed_pieces(q: np.ndarray, c: np.ndarray, limits: JointLimits, cartesian_speed: float, length: float,
+                 compiled: bool | None) -> tuple[np.ndarray, ...]:
+    """Time the joint path ``q`` (N, 6) piece by piece (rest at every corner of ``c``), fastest within limits.
+
+    ``c`` (N, d) is the motion in (x, y, L·φ[, λ]) used to find corners; the platform's speed stays
+    within ``cartesian_speed`` m/s at the waypoints. Returns (times (M,), positions, velocities,
+    accelerations (M, 6), source (M,): the index in ``q`` of each waypoint, -1 for one the timing inserted).
+    """
+    out = []
+    offset = 0.0
+    for piece in pieces_at_corners(c):
+        qp = q[piece]
+        s = path_parameter(qp)
+        cart = np.sqrt((np.diff(c[piece][:, :3], axis=0) ** 2).sum(axis=1))
+        timing = time_optimal(qp, limits, s=s, max_path_speed=path_speed_limit(s, cart, cartesian_speed),
+                              compiled=compiled)
+        source = np.where(timing.source >= 0, timing.source + piece.start, -1)
+        first = 0 if not out else 1                     # the piece's first waypoint is the last one's end
+        out.append((timing.times[first:] + offset, timing.positions[first:], timing.velocities[first:],
+                    timing.accelerations[first:], source[first:]))
+        offset += timing.duration
+    return tuple(np.concatenate(parts) for parts in zip(*out))
+
+
+def waypoint_poses(robot: Robot, positions: np.ndarray, source: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """Platform poses (M, 3) of timed waypoints: the known pose where ``source`` >= 0, else by FK.
+
+    An inserted waypoint lies on the joint spline between two known ones; Newton from the previous
+    waypoint's pose finds its pose on the same assembly. NaN where that does not converge.
+    """
+    out = np.full((len(positions), 3), np.nan)
+    known = source >= 0
+    out[known] = poses[source[known]]
+    for i in np.flatnonzero(~known):
+        fk = robot.forward_kinematics(positions[i, 3:], positions[i, :3], out[i - 1] if i else poses[0])
+        if fk.converged:
+            out[i] = fk.pose
+    return out
+
+
+def build_trajectory(robot: Robot, plan, start, settings: MotionSettings, *, limits: JointLimits,
+                     min_dexterity: float, spacing: float = 0.005, compiled: bool | None = None) -> TrajectoryResult:
+    """Stop (if moving), reconfiguration, path: all six joints, timed as fast as ``limits`` allow.
 
     Parameters
     ----------
@@ -153,61 +241,108 @@ def build_trajectory(robot: Robot, plan, start, settings: MotionSettings, *, min
     plan : the plan (:class:`~prrr_planner.core.planner.Plan`): ``trajectory_points`` (M, 3) and the
         planned ``lambdas`` (3,), m.
     start : where the robot is when the trajectory begins (:class:`~prrr_planner.core.motion.RobotState`:
-        ``pose`` (3,), ``joints`` (6,), ``velocities`` (6,)). The trajectory starts with its velocities,
-        so the take-over of a moving robot is smooth; the interpolation is checked afterwards
-        (see :mod:`~prrr_planner.core.execution.motion_check`).
-    settings : speeds, and the budget and seed of the reconfiguration search.
+        ``pose`` (3,), ``joints``, ``velocities``, ``accelerations`` (6,)). A moving robot first comes to
+        rest smoothly (:func:`~prrr_planner.core.execution.stop.smooth_stop`), continuing its state.
+    settings : the platform's and the rails' speed maxima, the budget and seed of the reconfiguration search.
+    limits : velocity, acceleration and jerk limits of the joints.
     min_dexterity : lowest dexterity the reconfiguration may pass.
     spacing : largest step between reconfiguration samples, m.
-    compiled : check the reconfiguration's edges with the compiled kernel (None: when numba is available).
+    compiled : the compiled kernels (reconfiguration edges, timing) or the numpy reference (None: when
+        numba is available).
+
+    Each part (the reconfiguration, the path) is timed from rest to rest and split at corners
+    (:func:`pieces_at_corners`); the waypoints carry positions, velocities and accelerations, so the
+    controller runs quintics: continuous acceleration, within the limits over continuous time.
     """
     path_poses = np.asarray(plan.trajectory_points, float)
     lam = np.asarray(plan.lambdas, float)
-    start_lambdas, start_theta = start.joints[:3], start.joints[3:]
-    reconf = search(robot, start.pose, start_lambdas, path_poses[0], lam, spacing=spacing,
+    stop = None
+    rest_pose, rest_joints = np.asarray(start.pose, float), np.asarray(start.joints, float)
+    if np.any(start.velocities != 0) or np.any(getattr(start, "accelerations", 0) != 0):
+        stop = smooth_stop(robot, start, limits)
+        if not stop.success:
+            return TrajectoryResult(None, stop.message)
+        rest_pose, rest_joints = stop.poses[-1], stop.positions[-1]
+    reconf = search(robot, rest_pose, rest_joints[:3], path_poses[0], lam, spacing=spacing,
                     min_dexterity=min_dexterity, time_budget=settings.reconfiguration_budget, rng=settings.seed,
                     **({} if compiled is None else {"compiled": compiled}))
-    r_poses, r_lams, how = reconf.poses, reconf.lambdas, reconf.message
-    if len(r_poses) == 0:
-        return TrajectoryResult(None, how, reconf)
-    poses = np.vstack([r_poses, path_poses[1:]])
-    lams = np.vstack([r_lams, np.broadcast_to(lam, (len(path_poses) - 1, 3))])
-    state = robot.state(poses, lams)
-    theta, ok = robot.ik_from_state(state)
+    if not reconf.success:
+        return TrajectoryResult(None, reconf.message, reconf)
+    poses = np.vstack([reconf.poses, path_poses[1:]])
+    lams = np.vstack([reconf.lambdas, np.broadcast_to(lam, (len(path_poses) - 1, 3))])
+    theta, ok = robot.ik_from_state(robot.state(poses, lams))
     if not ok.all():
         i = int(np.argmax(~ok))
         return TrajectoryResult(None, f"waypoint {i} at ({poses[i, 0]:.3f}, {poses[i, 1]:.3f}) m is unreachable",
                                 reconf)
-    theta = _unwrap_from(theta, np.asarray(start_theta, float))
-    L = robot.config.characteristic_length
-    times = _timing(poses, lams, settings.cartesian_speed, settings.reconfiguration_speed, L)
-    # The reconfiguration takes at least _MIN_SEGMENT_S, so a tiny correction is not a jerk.
-    k = len(r_poses) - 1
-    reconfigure_s = times[k]
-    if 0 < reconfigure_s < _MIN_SEGMENT_S:
-        times[: k + 1] *= _MIN_SEGMENT_S / reconfigure_s
-        times[k + 1:] += _MIN_SEGMENT_S - reconfigure_s
-    keep = np.r_[True, np.diff(times) > 0]            # drop samples that do not move at all
-    times, poses, lams, theta = times[keep], poses[keep], lams[keep], theta[keep]
-    positions = np.hstack([lams, theta])
-    # The first waypoint is the robot's own state, exactly (the controller compares them).
-    start_joints = np.asarray(start.joints, float)
-    off = np.abs(positions[0] - start_joints).max()
+    positions = np.hstack([lams, _unwrap_from(theta, rest_joints[3:])])
+    off = np.abs(positions[0] - rest_joints).max()
     if off > 1e-6:
         return TrajectoryResult(None, f"the start pose does not match the start joints (off by {off:.3g}); "
                                       "the robot state is inconsistent", reconf)
-    positions[0] = start_joints
+    positions[0] = rest_joints           # the first waypoint is the robot's own state, exactly
+    problem = _outside_limits(robot, positions)
+    if problem:
+        return TrajectoryResult(None, problem, reconf)
+    try:
+        timed = _timed_motion(robot, poses, positions, len(reconf.poses) - 1, limits, settings, compiled)
+    except ValueError as exc:
+        return TrajectoryResult(None, f"no timing within the joint limits: {exc}", reconf)
+    if stop is not None:
+        timed = _after_stop(stop, *timed)
+    times, pos, vel, acc, wp_poses, n_reconf = timed
+    known = np.isfinite(wp_poses).all(axis=1)
+    dex = robot.dexterity(wp_poses[known], pos[known, :3])
+    how = f"{stop.message}, " if stop is not None else ""
+    return TrajectoryResult(JointTrajectory(times, pos, vel, wp_poses, n_reconf, float(dex.min()), acc),
+                            f"{how}reconfiguration ({reconf.message}) then the path", reconf)
+
+
+def _outside_limits(robot: Robot, positions: np.ndarray) -> str:
     lower, upper = robot.config.joint_limits()
     outside = (positions < lower) | (positions > upper)
-    if outside.any():
-        i, j = np.argwhere(outside)[0]
-        return TrajectoryResult(None, f"waypoint {i}: {robot.config.joint_names[j]} = {positions[i, j]:.4f} would "
-                                      f"leave its limits [{lower[j]:.4f}, {upper[j]:.4f}]", reconf)
-    n_reconf = int(keep[: k + 1].sum())
-    velocities = np.vstack([_velocities(times[:n_reconf], positions[:n_reconf]),
-                            _velocities(times[n_reconf - 1:], positions[n_reconf - 1:])[1:]])
-    velocities[0] = np.asarray(start.velocities, dtype=np.float64)
-    dex = robot.dexterity_from_state(state)[keep]
-    # The actuators lock at q_r before the path starts: the robot is at rest at the junction.
-    return TrajectoryResult(JointTrajectory(times, positions, velocities, poses, n_reconf, float(dex.min())),
-                            f"reconfiguration ({how}) then the path", reconf)
+    if not outside.any():
+        return ""
+    i, j = np.argwhere(outside)[0]
+    return (f"waypoint {i}: {robot.config.joint_names[j]} = {positions[i, j]:.4f} would leave its limits "
+            f"[{lower[j]:.4f}, {upper[j]:.4f}]")
+
+
+def _timed_motion(robot: Robot, poses, positions, k: int, limits: JointLimits, settings: MotionSettings,
+                  compiled) -> tuple:
+    """(times, positions, velocities, accelerations, poses, reconfiguration waypoints) of both parts.
+
+    Waypoints 0..k are the reconfiguration (the rails at most ``reconfiguration_speed``), k.. the path.
+    """
+    L = robot.config.characteristic_length
+    c = np.hstack([poses[:, :2], L * poses[:, 2:3], positions[:, :3]])
+    parts = []
+    for sel, lim in ((np.arange(0, k + 1), _capped(limits, settings.reconfiguration_speed)),
+                     (np.arange(k, len(poses)), limits)):
+        moving = np.r_[True, np.any(np.diff(positions[sel], axis=0) != 0, axis=1)]
+        sel = sel[moving]
+        if len(sel) < 2:
+            continue
+        t, q, v, a, src = timed_pieces(positions[sel], c[sel], lim, settings.cartesian_speed, L, compiled)
+        parts.append((t, q, v, a, np.where(src >= 0, sel[np.maximum(src, 0)], -1)))
+    if not parts:                             # nothing moves: hold the start for an instant
+        z = np.zeros((2, 6))
+        return (np.array([0.0, 1e-3]), positions[[0, -1]], z, z, poses[[0, -1]], 1)
+    out, n_reconf, offset = [], 0, 0.0
+    for i, (t, q, v, a, src) in enumerate(parts):
+        first = 0 if i == 0 else 1
+        out.append((t[first:] + offset, q[first:], v[first:], a[first:], src[first:]))
+        offset += t[-1]
+        if i == 0 and len(parts) == 2:
+            n_reconf = len(t)
+    times, q, v, a, src = (np.concatenate(x) for x in zip(*out))
+    if len(parts) == 1:
+        n_reconf = len(times) if parts[0][4][-1] == k else 1
+    return times, q, v, a, waypoint_poses(robot, q, src, poses), n_reconf
+
+
+def _after_stop(stop, times, q, v, a, poses, n_reconf) -> tuple:
+    """The stop's two waypoints, then the timed motion (which begins where the stop ends, at rest)."""
+    D = stop.times[-1]
+    return (np.r_[0.0, times + D], np.vstack([stop.positions[:1], q]), np.vstack([stop.velocities[:1], v]),
+            np.vstack([stop.accelerations[:1], a]), np.vstack([stop.poses[:1], poses]), n_reconf + 1)

@@ -1,0 +1,46 @@
+"""The joints' velocity, acceleration and jerk limits on the continuous motion, as the controller runs it.
+
+A trajectory with positions, velocities and accelerations is run as quintics (joint_trajectory_controller's
+rule): :func:`~prrr_planner.core.execution.timing.segment_peaks` gives the exact peaks of every segment over
+continuous time, so the check bounds the motion, it does not sample it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..kinematics.limits import JointLimits
+from .timing import segment_peaks
+
+# Peaks may exceed a limit by this relative amount (rounding of the peak search, ~1e-12 in practice).
+RELATIVE_TOLERANCE = 1e-9
+_UNITS = {"velocity": ("m/s", "rad/s"), "acceleration": ("m/s^2", "rad/s^2"), "jerk": ("m/s^3", "rad/s^3")}
+
+
+def limit_ratios(trajectory, limits: JointLimits) -> np.ndarray:
+    """Largest |v| / v_max, |a| / a_max, |jerk| / j_max of each joint over the whole motion, (3, 6).
+
+    0 where a joint has no such limit. Straight-line or cubic trajectories (no accelerations) are
+    checked as the quintic with zero accelerations would not be: they are refused by the caller.
+    """
+    times, q = trajectory.times, trajectory.positions
+    if len(times) < 2:
+        return np.zeros((3, 6))
+    peaks = segment_peaks(times, q, trajectory.velocities, trajectory.accelerations).max(axis=1)
+    tops = np.vstack([limits.max_velocity, limits.max_acceleration, limits.max_jerk])
+    return np.where(np.isfinite(tops), peaks / tops, 0.0)
+
+
+def limits_exceeded(trajectory, limits: JointLimits) -> str:
+    """'' if the motion stays within every limit, else which joint exceeds which limit by how much."""
+    if trajectory.velocities is None or trajectory.accelerations is None:
+        return "the trajectory has no accelerations (the limits are checked on the quintic motion)"
+    ratios = limit_ratios(trajectory, limits)
+    kind, joint = np.unravel_index(int(np.argmax(ratios)), ratios.shape)
+    if ratios[kind, joint] <= 1.0 + RELATIVE_TOLERANCE:
+        return ""
+    name = ("velocity", "acceleration", "jerk")[kind]
+    top = (limits.max_velocity, limits.max_acceleration, limits.max_jerk)[kind][joint]
+    unit = _UNITS[name][0 if joint < 3 else 1]
+    return (f"{limits.joint_names[joint]} reaches {ratios[kind, joint] * top:.4g} {unit}, beyond its "
+            f"max_{name} of {top:.4g} {unit}")
