@@ -66,24 +66,28 @@ def both(robot, trajectory, **kwargs):
 
 
 def variants(tr: JointTrajectory):
-    """The planner's trajectory, as received (no poses: FK from the start), and without velocities (linear)."""
+    """The planner's trajectory (quintic), as received (no poses: FK from the start), cubic, and linear."""
     yield tr
+    yield JointTrajectory(tr.times, tr.positions, tr.velocities, accelerations=tr.accelerations)
     yield JointTrajectory(tr.times, tr.positions, tr.velocities)
     yield JointTrajectory(tr.times, tr.positions, None)
 
 
 def test_sampling_is_the_splines(trajectories):
-    """The kernel's Hermite and linear interpolation gives JointTrajectory.sample's positions, bit for bit."""
+    """The kernel's quintic, Hermite and linear interpolation give JointTrajectory.sample's positions, bitwise."""
     rng = np.random.default_rng(1)
     q = np.empty(6)
     for tr in trajectories[:6]:
-        for t_r in (tr, JointTrajectory(tr.times, tr.positions, None)):
+        assert tr.accelerations is not None
+        for t_r in (tr, JointTrajectory(tr.times, tr.positions, tr.velocities),
+                    JointTrajectory(tr.times, tr.positions, None)):
             ts = np.r_[rng.uniform(-0.1, tr.duration + 0.1, 500), tr.times, tr.times[:-1] + 0.25 * np.diff(tr.times)]
             expected = t_r.sample(ts).positions
-            hermite = t_r.velocities is not None
-            vel = t_r.velocities if hermite else t_r.positions
+            degree = 1 if t_r.velocities is None else (3 if t_r.accelerations is None else 5)
+            vel = t_r.positions if degree == 1 else t_r.velocities
+            acc = t_r.positions if degree < 5 else t_r.accelerations
             for t, row in zip(ts, expected):
-                mcc._sample(t_r.times, t_r.positions, vel, hermite, t, q)
+                mcc._sample(t_r.times, t_r.positions, vel, acc, degree, t, q)
                 np.testing.assert_array_equal(q, row)
 
 
@@ -187,7 +191,8 @@ def test_short_and_moving_trajectories(planner):
     assert_same(*both(robot, two, min_dexterity=0.05))
     wild = RobotState(home.pose, home.joints, np.array([0.0, 0.0, 0.0, 40.0, -40.0, 40.0]))
     m = planner.plan_motion(circle((0.6, 0.45), 0.05, 20), wild)
-    assert not m.success and "between waypoints" in m.message     # refused by the compiled check
+    # 40 rad/s is 20 times the revolute joints' velocity limit: no stop within the limits exists.
+    assert not m.success and "no stop within the joint limits" in m.message
 
 
 def test_kernels_release_the_gil(planner, trajectories):

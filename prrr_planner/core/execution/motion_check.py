@@ -258,10 +258,11 @@ def _check_motion_compiled(robot: Robot, trajectory: JointTrajectory, start_pose
         if count < T:
             return MotionCheck(False, f"waypoint {count} cannot be assembled (forward kinematics from the "
                                       "previous waypoint does not converge)", nan, float("nan"), int(count))
-    hermite = trajectory.velocities is not None
-    velocities = np.ascontiguousarray(trajectory.velocities, dtype=np.float64) if hermite else positions
+    degree = 1 if trajectory.velocities is None else (3 if trajectory.accelerations is None else 5)
+    velocities = positions if degree == 1 else np.ascontiguousarray(trajectory.velocities, dtype=np.float64)
+    accelerations = positions if degree < 5 else np.ascontiguousarray(trajectory.accelerations, dtype=np.float64)
     rules = _rules(robot, substeps, min_dexterity)
-    out = _check_kernel(times, positions, velocities, hermite, np.ascontiguousarray(waypoint_poses),
+    out = _check_kernel(times, positions, velocities, accelerations, degree, np.ascontiguousarray(waypoint_poses),
                         kernel_geometry(robot), rules)
     if out.code == 0:
         return MotionCheck(True, "", waypoint_poses, float(out.lowest), int(out.samples))
@@ -295,6 +296,6 @@ def warm_up() -> float:
     geo = warm_up_geometry()
     _assemble_kernel(q, 0.0, 0.0, 0.0, geo, np.full((2, 3), np.nan))
     rules = CheckRules(2, 2, 0.0, BRANCH_TOLERANCE, _MODE_TOLERANCE, (-1.0,) * 6, (1.0,) * 6)
-    for hermite in (True, False):
-        _check_kernel(np.array([0.0, 1.0]), q, q, hermite, np.zeros((2, 3)), geo, rules)
+    for degree in (1, 3, 5):
+        _check_kernel(np.array([0.0, 1.0]), q, q, q, degree, np.zeros((2, 3)), geo, rules)
     return time.perf_counter() - t0

@@ -97,8 +97,27 @@ def _interval(times, t):
 
 
 @jit(inline=True)
-def _sample(times, positions, velocities, hermite, t, q):
-    """:meth:`JointTrajectory.sample` positions at one time t into q (6,), as scipy evaluates the spline."""
+def _quintic_value(times, positions, velocities, accelerations, i, j, tc):
+    """:class:`~prrr_planner.core.execution.trajectory.QuinticSpline` at tc on segment i, joint j (same order)."""
+    T = times[i + 1] - times[i]
+    p0, p1 = positions[i, j], positions[i + 1, j]
+    V0, V1 = velocities[i, j] * T, velocities[i + 1, j] * T
+    A0, A1 = accelerations[i, j] * T * T, accelerations[i + 1, j] * T * T
+    d = p1 - p0
+    b3 = 10.0 * d - 6.0 * V0 - 4.0 * V1 - 0.5 * (3.0 * A0 - A1)
+    b4 = -15.0 * d + 8.0 * V0 + 7.0 * V1 + 0.5 * (3.0 * A0 - 2.0 * A1)
+    b5 = 6.0 * d - 3.0 * V0 - 3.0 * V1 + 0.5 * (A1 - A0)
+    tau = (tc - times[i]) / T
+    return p0 + tau * (V0 + tau * (0.5 * A0 + tau * (b3 + tau * (b4 + tau * b5))))
+
+
+@jit(inline=True)
+def _sample(times, positions, velocities, accelerations, degree, t, q):
+    """:meth:`JointTrajectory.sample` positions at one time t into q (6,), as the reference evaluates them.
+
+    ``degree`` 1: straight lines (scipy's make_interp_spline(k=1)), 3: cubic Hermite (scipy's
+    CubicHermiteSpline), 5: the quintic through positions, velocities and accelerations.
+    """
     T = times.shape[0]
     seg = _interval(times, t)
     if t >= times[T - 1]:
@@ -110,7 +129,9 @@ def _sample(times, positions, velocities, hermite, t, q):
     h = times[i + 1] - times[i]
     for j in range(6):
         y0, y1 = positions[i, j], positions[i + 1, j]
-        if hermite:
+        if degree == 5:
+            value = _quintic_value(times, positions, velocities, accelerations, i, j, tc)
+        elif degree == 3:
             # scipy's CubicHermiteSpline coefficients, then PPoly's power sum in (tc - x_i).
             d0, d1 = velocities[i, j], velocities[i + 1, j]
             slope = (y1 - y0) / h
@@ -129,8 +150,10 @@ def _sample(times, positions, velocities, hermite, t, q):
             value = 0.0 + y0 * (w * (times[i + 1] - tc))
             value = value + y1 * (w * (tc - times[i]))
         still = positions[seg, j] == positions[seg + 1, j]
-        if hermite:
+        if degree >= 3:
             still = still and velocities[seg, j] == 0.0 and velocities[seg + 1, j] == 0.0
+        if degree == 5:
+            still = still and accelerations[seg, j] == 0.0 and accelerations[seg + 1, j] == 0.0
         q[j] = positions[seg, j] if still else value
 
 
@@ -236,7 +259,7 @@ def _where(idx, first, inner, n, T):
 
 
 @jit
-def _check_chunk(times, positions, velocities, hermite, wp, first, geo, rules, ref, ref_known):
+def _check_chunk(times, positions, velocities, accelerations, degree, wp, first, geo, rules, ref, ref_known):
     """Check the samples of segments first .. first + per_chunk (and the final waypoint if they are the last).
 
     Returns (code, sample of the refusal, its dexterity or joint value, joint, lowest dexterity, samples,
@@ -251,7 +274,7 @@ def _check_chunk(times, positions, velocities, hermite, wp, first, geo, rules, r
     for idx in range(count):
         sg, s = _where(idx, first, inner, n, T)
         nx = min(sg + 1, T - 1)
-        _sample(times, positions, velocities, hermite, times[sg] + s * (times[nx] - times[sg]), q)
+        _sample(times, positions, velocities, accelerations, degree, times[sg] + s * (times[nx] - times[sg]), q)
         take_ref = not ref_known and idx == 0
         code, value, joint, f, sign = _check_sample(q, wp, sg, nx, s, geo, rules, ref, ref_known, take_ref)
         if take_ref and (code == 0 or code >= _TYPE_TWO):
@@ -264,13 +287,13 @@ def _check_chunk(times, positions, velocities, hermite, wp, first, geo, rules, r
 
 
 @jit(nogil=True)
-def _check_kernel(times, positions, velocities, hermite, wp, geo, rules):
+def _check_kernel(times, positions, velocities, accelerations, degree, wp, geo, rules):
     """:func:`check_motion`'s loop over chunks and :func:`_check_segments`, one sample at a time: a Refusal."""
     T = times.shape[0]
     lowest, ref, ref_known, samples, first = np.inf, np.nan, False, 0, 0
     while first < T - 1:
         code, at, value, joint, chunk_min, count, ref, ref_known = _check_chunk(
-            times, positions, velocities, hermite, wp, first, geo, rules, ref, ref_known)
+            times, positions, velocities, accelerations, degree, wp, first, geo, rules, ref, ref_known)
         samples += count
         if code > _TYPE_TWO and ref_known and ref == 0.0:
             # Reference: "flip.any() or ref == 0" at argmax(flip), i.e. sample 0 when nothing flips.
