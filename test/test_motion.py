@@ -71,7 +71,8 @@ def test_in_place_rotation_ends_at_the_turned_pose(planner, turn):
     k = m.trajectory.reconfiguration_points - 1
     # Along the path part the platform stays on the spot and turns monotonically.
     path_part = m.trajectory.poses[k:]
-    np.testing.assert_allclose(path_part[:, :2], [[0.6, 0.45]] * len(path_part), atol=1e-12)
+    # (waypoints the timing inserts lie on the joint-space spline: within a micrometre of the spot)
+    np.testing.assert_allclose(path_part[:, :2], [[0.6, 0.45]] * len(path_part), atol=1e-6)
     assert np.all(np.sign(np.diff(path_part[:, 2])) == np.sign(turn))
 
 
@@ -117,12 +118,12 @@ def test_a_moving_start_is_taken_over_smoothly(planner):
     assert_executes(planner, circle((0.55, 0.5), 0.05, 20), start)
 
 
-def test_moving_start_with_a_velocity_the_interpolation_cannot_take_is_refused(planner):
+def test_moving_start_beyond_the_velocity_limits_is_refused(planner):
     robot = planner.robot
     home = at_home(robot)
     wild = RobotState(home.pose, home.joints, np.array([0.0, 0.0, 0.0, 40.0, -40.0, 40.0]))
     m = planner.plan_motion(circle((0.6, 0.45), 0.05, 20), wild)
-    assert not m.success and "between waypoints" in m.message
+    assert not m.success and "no stop within the joint limits" in m.message
 
 
 def elbow_flip(robot):

@@ -48,8 +48,8 @@ class ShortPath:
 def executed(robot, goal_pose, goal_lambdas, start, settings: MotionSettings):
     """build_trajectory from ``start`` to a short path at the goal, then check_motion of the result."""
     state = RobotState(start[0], np.r_[start[1], start[2]])
-    res = build_trajectory(robot, ShortPath(goal_pose, goal_lambdas), state, settings, min_dexterity=MIN_DEX,
-                           spacing=SPACING)
+    res = build_trajectory(robot, ShortPath(goal_pose, goal_lambdas), state, settings,
+                           limits=robot.config.motion_limits, min_dexterity=MIN_DEX, spacing=SPACING)
     assert res.success, res.message
     check = check_motion(robot, res.trajectory, start_pose=start[0], min_dexterity=MIN_DEX, substeps=4)
     return res, check

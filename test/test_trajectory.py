@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 from conftest import ROBOT_YAML, ROOT
 
+from prrr_planner.core.execution.limit_check import limit_ratios
 from prrr_planner.core.execution.reconfiguration import search
 from prrr_planner.core.execution.settings import MotionSettings
 from prrr_planner.core.execution.trajectory import build_trajectory
+from prrr_planner.core.kinematics.angles import wrap_angle
 from prrr_planner.core.motion import RobotState
 from prrr_planner.core.planner import RedundancyPlanner
 from prrr_planner.tools.paths import circle
@@ -29,8 +31,9 @@ def home(robot):
 
 
 def from_home(plan, robot, cartesian_speed=0.1, reconfiguration_speed=0.05, min_dexterity=0.05):
-    return build_trajectory(robot, plan, RobotState.at_rest(robot),
-                            MotionSettings(cartesian_speed, reconfiguration_speed), min_dexterity=min_dexterity)
+    settings = MotionSettings(cartesian_speed, reconfiguration_speed)
+    return build_trajectory(robot, plan, RobotState.at_rest(robot), settings,
+                            limits=robot.config.motion_limits, min_dexterity=min_dexterity)
 
 
 def test_trajectory_structure(plan_and_robot):
@@ -39,35 +42,54 @@ def test_trajectory_structure(plan_and_robot):
     res = from_home(plan, robot)
     assert res.success, res.message
     tr = res.trajectory
-    assert tr.times[0] == 0.0 and np.all(np.diff(tr.times) > 0)
-    np.testing.assert_allclose(tr.positions[0], np.r_[lam, theta], atol=1e-12)     # starts where the robot is
+    assert tr.times[0] == 0.0 and np.all(np.diff(tr.times) > 0) and tr.accelerations is not None
+    np.testing.assert_array_equal(tr.positions[0], np.r_[lam, theta])              # starts where the robot is
     k = tr.reconfiguration_points
     np.testing.assert_allclose(tr.positions[k - 1:, :3], np.broadcast_to(plan.lambdas, (len(tr.times) - k + 1, 3)))
-    np.testing.assert_allclose(tr.poses[k - 1:], plan.trajectory_points, atol=1e-12)
-    # Every waypoint is the IK of its pose, θ continuous, at rest at the start, junction and end.
+    # Every path point is a waypoint, in order (the timing inserts a few more near the ends of each part).
+    known = [int(np.argmin(np.abs(tr.poses[k - 1:] - p).sum(axis=1))) for p in plan.trajectory_points]
+    assert known == sorted(known)
+    np.testing.assert_allclose(tr.poses[k - 1:][known], plan.trajectory_points, atol=1e-12)
+    # Every waypoint is the IK of its pose, θ continuous, at rest (v = a = 0) at the start, junction and end.
     th, ok = robot.inverse_kinematics(tr.poses, tr.positions[:, :3])
     assert ok.all()
-    np.testing.assert_allclose(np.angle(np.exp(1j * (tr.positions[:, 3:] - th))), 0, atol=1e-9)
+    np.testing.assert_allclose(wrap_angle(tr.positions[:, 3:] - th), 0, atol=1e-9)
     assert np.abs(np.diff(tr.positions[:, 3:], axis=0)).max() < 0.2
     for i in (0, k - 1, -1):
-        assert np.all(tr.velocities[i] == 0)
-    # The path runs at the Cartesian speed; actuators never faster than the reconfiguration speed.
-    steps = np.linalg.norm(np.diff(tr.poses[k - 1:, :2], axis=0), axis=1) / np.diff(tr.times[k - 1:])
-    np.testing.assert_allclose(steps, 0.1, rtol=1e-9)
-    lam_speed = np.abs(np.diff(tr.positions[:k, :3], axis=0)).max(axis=1) / np.diff(tr.times[:k])
-    assert lam_speed.max() <= 0.05 + 1e-9
-    assert tr.min_dexterity >= 0.05
+        assert np.all(tr.velocities[i] == 0) and np.all(tr.accelerations[i] == 0)
+    # The platform never faster than the Cartesian speed at the waypoints, the rails never faster than the
+    # reconfiguration speed while reconfiguring, every joint within its limits over continuous time.
+    L = robot.config.characteristic_length
+    jac = np.gradient(tr.poses, axis=0)
+    speed = np.linalg.norm(robot_twist(robot, tr) * [1, 1, L], axis=1)
+    assert speed.max() <= 0.1 * (1 + 1e-6)
+    assert np.abs(tr.velocities[:k, :3]).max() <= 0.05 * (1 + 1e-9)
+    assert limit_ratios(tr, robot.config.motion_limits).max() <= 1.0 + 1e-9
+    assert tr.min_dexterity >= 0.05 and jac.shape == tr.poses.shape
 
 
-def test_velocities_match_finite_differences(plan_and_robot):
+def robot_twist(robot, tr):
+    """Platform velocity (x', y', φ') at every waypoint from the joint velocities: A ẋ = B θ̇ (with λ̇ terms)."""
+    eps = 1e-6
+    out = []
+    for i in range(len(tr.times)):
+        q1 = tr.positions[i] + eps * tr.velocities[i]
+        fk = robot.forward_kinematics(q1[3:], q1[:3], tr.poses[i])
+        out.append((fk.pose - tr.poses[i]) / eps)
+    return np.array(out)
+
+
+def test_the_acceleration_is_continuous(plan_and_robot):
+    """Quintics through positions, velocities and accelerations: v and a agree on both sides of every waypoint."""
     plan, robot = plan_and_robot
     tr = from_home(plan, robot, cartesian_speed=0.2, reconfiguration_speed=0.1, min_dexterity=0.0).trajectory
-    k = tr.reconfiguration_points
-    mid = slice(k + 1, len(tr.times) - 1)
-    forward = (tr.positions[k + 2:] - tr.positions[k + 1:-1]) / np.diff(tr.times[k + 1:])[:, None]
-    backward = (tr.positions[k + 1:-1] - tr.positions[k:-2]) / np.diff(tr.times[k:-1])[:, None]
-    lo, hi = np.minimum(forward, backward), np.maximum(forward, backward)
-    assert np.all((tr.velocities[mid] >= lo - 1e-9) & (tr.velocities[mid] <= hi + 1e-9))
+    eps = 1e-7
+    inner = tr.times[1:-1]
+    before, after = tr.sample(inner - eps), tr.sample(inner + eps)
+    scale = np.abs(tr.accelerations).max()
+    np.testing.assert_allclose(before.accelerations, after.accelerations, atol=1e-4 * scale)
+    np.testing.assert_allclose(after.accelerations, tr.accelerations[1:-1], atol=1e-4 * scale)
+    np.testing.assert_allclose(after.velocities, tr.velocities[1:-1], atol=1e-6)
 
 
 def test_unsafe_reconfiguration_is_refused(plan_and_robot):
@@ -98,7 +120,8 @@ def test_joint_limits_are_respected(plan_and_robot):
     plan, robot = plan_and_robot
     pose, lam, theta = home(robot)
     tight = Robot(dataclasses.replace(robot.config, revolute_limits=(-0.5, 0.5)))
-    res = build_trajectory(tight, plan, RobotState.at_rest(robot), MotionSettings(), min_dexterity=0.0)
+    res = build_trajectory(tight, plan, RobotState.at_rest(robot), MotionSettings(), limits=robot.config.motion_limits,
+                           min_dexterity=0.0)
     assert not res.success and "would leave its limits [-0.5000, 0.5000]" in res.message
     ok = from_home(plan, robot, min_dexterity=0.0).trajectory
     lower, upper = robot.config.joint_limits()
