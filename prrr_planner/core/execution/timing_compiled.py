@@ -11,7 +11,19 @@ from __future__ import annotations
 import numpy as np
 
 from ..jit import jit
-from .timing import MAX_ROUNDS, SLOW_DOWN, SWEEP_MARGIN, UNBOUNDED, WIDTH, Timing
+from .timing import (
+    END_POINTS,
+    JERK_FLOOR,
+    JERK_SHARE,
+    MAX_ROUNDS,
+    RAMP_FLOOR,
+    SLOW_DOWN,
+    SWEEP_MARGIN,
+    UNBOUNDED,
+    WIDTH,
+    X_FLOOR,
+    Timing,
+)
 
 
 @jit(inline=True)
@@ -142,11 +154,16 @@ def sweep(ds, w, kappa, cap):
 
 
 @jit
-def sweep_times(ds, x):
+def sweep_times(ds, x, rest):
+    """Waypoint times (N,), as timing.sweep_times."""
     n = len(x)
     t = np.zeros(n)
     for i in range(n - 1):
-        t[i + 1] = t[i] + 2.0 * ds[i] / (np.sqrt(x[i]) + np.sqrt(x[i + 1]))
+        a, b = np.sqrt(x[i]), np.sqrt(x[i + 1])
+        if a == 0.0 or b == 0.0:
+            t[i + 1] = t[i] + rest * ds[i] / (a + b)
+        else:
+            t[i + 1] = t[i] + 2.0 * ds[i] / (a + b)
     return t
 
 
@@ -234,6 +251,144 @@ def time_spline(times, q):
             vel[r + 1, j] = R[r, 0, j]
             acc[r + 1, j] = R[r, 1, j] / c[r + 1]
     return vel, acc
+
+
+@jit
+def third_derivatives(ds, d2):
+    """|q'''| (N, 6) at the waypoints: the larger of the adjacent segments' (constant) spline q''', as timing."""
+    n, m = d2.shape
+    out = np.zeros((n, m))
+    for i in range(n - 1):
+        for j in range(m):
+            v = abs(d2[i + 1, j] - d2[i, j]) / ds[i]
+            out[i, j] = max(out[i, j], v)
+            out[i + 1, j] = max(out[i + 1, j], v)
+    return out
+
+
+@jit
+def jerk_speed_caps(d3, jmax, share):
+    """Largest x (N,) at which |q'''| ṡ³ takes ``share`` of the jerk limits, as timing.jerk_speed_caps."""
+    n, m = d3.shape
+    cap = np.full(n, np.inf)
+    for i in range(n):
+        for j in range(m):
+            if d3[i, j] > 0.0 and np.isfinite(jmax[j]):
+                cap[i] = min(cap[i], (share * jmax[j] / d3[i, j]) ** (2.0 / 3.0))
+    return cap
+
+
+@jit
+def rest_caps(s, d1, jmax, share):
+    """Largest x (N,) of a start from rest and a stop at rest at the path jerk, as timing.rest_caps.
+
+    From rest at the path jerk J (s⃛ = J, the other jerk terms vanish at ṡ = 0) s = J t³ / 6 and
+    ṡ = J t² / 2, so x = ṡ² = (J / 2)² (6 s / J)^(4/3), with J = min_k share j_k / |q'_k| at the end.
+    """
+    n, m = d1.shape
+    cap = np.full(n, np.inf)
+    for end in range(2):
+        e = 0 if end == 0 else n - 1
+        J = np.inf
+        for j in range(m):
+            if d1[e, j] != 0.0 and np.isfinite(jmax[j]):
+                J = min(J, share * jmax[j] / abs(d1[e, j]))
+        if not np.isfinite(J):
+            continue
+        for i in range(n):
+            dist = s[i] - s[0] if end == 0 else s[n - 1] - s[i]
+            cap[i] = min(cap[i], 0.25 * J * J * (6.0 * dist / J) ** (4.0 / 3.0))
+    return cap
+
+
+@jit
+def curvature_bounds(ds, x, d1, d2, d3, jmax, floor):
+    """Bound c (N,) on |Δ(dx/ds)| / Δs at the interior waypoints from the jerk limits, as timing.curvature_bounds."""
+    n, m = d1.shape
+    c = np.full(n, np.inf)
+    xfloor = floor * x.max()
+    for i in range(1, n - 1):
+        sd = np.sqrt(max(x[i], xfloor))
+        u = 0.25 * ((x[i + 1] - x[i]) / ds[i] + (x[i] - x[i - 1]) / ds[i - 1])
+        js = np.inf
+        for j in range(m):
+            if d1[i, j] != 0.0 and np.isfinite(jmax[j]):
+                budget = jmax[j] - 3.0 * abs(d2[i, j] * u) * sd - d3[i, j] * sd ** 3
+                js = min(js, max(budget, JERK_FLOOR * jmax[j]) / abs(d1[i, j]))
+        c[i] = 2.0 * js / sd
+    return c
+
+
+@jit
+def ramp_limited(ds, x, c, w, kappa):
+    """The path speed squared x (N,) lowered so that dx/ds rises by at most c Δs at every waypoint, both ways, as timing.ramp_limited."""
+    n = len(x)
+    rows = w.shape[1]
+    for i in range(1, n - 1):                         # forward: the path acceleration rises gradually
+        if not np.isfinite(c[i]):
+            continue
+        top = (x[i] - x[i - 1]) / ds[i - 1] + c[i] * 0.5 * (ds[i - 1] + ds[i])
+        for r in range(rows):
+            if np.isfinite(w[i, r]):
+                top = min(top, 2.0 * (w[i, r] - kappa[i, r] * x[i]))
+        x[i + 1] = min(x[i + 1], max(x[i] + top * ds[i], RAMP_FLOOR * x[i + 1]))
+    for i in range(n - 2, 0, -1):                     # backward: the path deceleration rises gradually
+        if not np.isfinite(c[i]):
+            continue
+        low = (x[i + 1] - x[i]) / ds[i] - c[i] * 0.5 * (ds[i - 1] + ds[i])
+        for r in range(rows):
+            if np.isfinite(w[i - 1, r]):
+                low = max(low, -2.0 * (w[i - 1, r] + kappa[i - 1, r] * x[i - 1]))
+        x[i - 1] = min(x[i - 1], max(x[i] - low * ds[i - 1], RAMP_FLOOR * x[i - 1]))
+    return x
+
+
+@jit
+def semiconvex_minorant(ds, x, c):
+    """The largest x' <= x (N,) whose dx/ds falls by at most c Δs at every waypoint, as timing.semiconvex_minorant.
+
+    x + φ with φ'' = c is convex exactly when x'' >= -c, so x' is the lower convex hull of x + φ, less φ.
+    """
+    n = len(x)
+    s = np.zeros(n)
+    phi = np.zeros(n)
+    g = 0.0
+    for i in range(n - 1):
+        s[i + 1] = s[i] + ds[i]
+        if i > 0:
+            g += c[i] * 0.5 * (ds[i - 1] + ds[i])
+        phi[i + 1] = phi[i] + g * ds[i]
+    f = x + phi
+    hull = np.empty(n, np.int64)
+    top = 0
+    for i in range(n):
+        while top >= 2:
+            a, b = hull[top - 2], hull[top - 1]
+            if (s[b] - s[a]) * (f[i] - f[a]) - (f[b] - f[a]) * (s[i] - s[a]) <= 0.0:
+                top -= 1
+            else:
+                break
+        hull[top] = i
+        top += 1
+    out = x.copy()
+    for k in range(top - 1):
+        a, b = hull[k], hull[k + 1]
+        for i in range(a + 1, b):
+            line = f[a] + (f[b] - f[a]) * (s[i] - s[a]) / (s[b] - s[a])
+            out[i] = min(x[i], max(line - phi[i], 0.0))
+    return out
+
+
+@jit
+def jerk_smoothed(ds, x, d1, d2, d3, jmax, w, kappa, jscale):
+    """The swept x (N,) with jerk-bounded changes of the path acceleration, as timing.jerk_smoothed."""
+    c = curvature_bounds(ds, x, d1, d2, d3, jmax, X_FLOOR)
+    top = 0.0                                         # c beyond twice the profile's own largest is no bound
+    for i in range(1, len(x) - 1):
+        top = max(top, abs((x[i + 1] - x[i]) / ds[i] - (x[i] - x[i - 1]) / ds[i - 1]) / (0.5 * (ds[i - 1] + ds[i])))
+    for i in range(len(c)):
+        c[i] = min(c[i] * jscale[i], 2.0 * top)
+    return semiconvex_minorant(ds, ramp_limited(ds, x.copy(), c, w, kappa), c)
 
 
 @jit(inline=True)
@@ -324,10 +479,11 @@ def segment_peaks(times, q, vel, acc):
 
 
 @jit
-def _slow_down(ratio, x, cap, width, slow):
-    """Cosine dips of the caps around the segments beyond a limit, as timing._slow_down."""
+def _slow_down(ratio, x, cap, jscale, width, slow, jerky):
+    """Cosine dips of the caps (or of the jerk bound) around the segments beyond a limit, as timing._slow_down."""
     n = len(x)
     factor = np.ones(n)
+    jfactor = np.ones(n)
     anyover = False
     for i in range(n - 1):
         rv, ra, rj = ratio[0, i], ratio[1, i], ratio[2, i]
@@ -335,22 +491,29 @@ def _slow_down(ratio, x, cap, width, slow):
             continue
         anyover = True
         need = 1.0
-        if rv > 0.0:
+        if rv > 1.0:
             need = min(need, rv ** -2.0)
-        if ra > 0.0:
+        if ra > 1.0:
             need = min(need, 1.0 / ra)
-        if rj > 0.0:
-            need = min(need, rj ** (-2.0 / 3.0))
-        need *= slow
+        jneed = 1.0
+        if rj > 1.0:
+            if jerky:
+                jneed = slow / rj
+            else:
+                need = min(need, rj ** (-2.0 / 3.0))
+        need = min(need * slow, 1.0)
         for off in range(-width, width + 2):
             k = i + off
             if 0 <= k < n:
                 dist = max(abs(off - 0.5) - 0.5, 0.0)
                 dip = 0.5 * (1.0 + np.cos(np.pi * dist / (width + 0.5)))
                 factor[k] = min(factor[k], 1.0 - (1.0 - need) * dip)
+                if jneed < 1.0:
+                    jfactor[k] = min(jfactor[k], 1.0 - (1.0 - jneed) * dip)
     for k in range(n):
         if factor[k] < 1.0:
             cap[k] = min(cap[k], factor[k] * x[k])
+        jscale[k] *= jfactor[k]
     return anyover
 
 
@@ -366,34 +529,99 @@ def _ratios(peaks, vmax, amax, jmax):
     return out
 
 
+@jit
+def refined_ends(s, q, d2, count):
+    """(s, q, source) with ``count`` points inserted on the spline in the first and the last segment, as timing."""
+    n, m = q.shape
+    out_s = np.empty(n + 2 * count)
+    out_q = np.empty((n + 2 * count, m))
+    src = np.empty(n + 2 * count, np.int64)
+    out_s[0], out_q[0], src[0] = s[0], q[0], 0
+    k = 1
+    for side in range(2):
+        seg = 0 if side == 0 else n - 2
+        if side == 1:
+            for i in range(1, n - 1):
+                out_s[k], out_q[k], src[k] = s[i], q[i], i
+                k += 1
+        h = s[seg + 1] - s[seg]
+        for e in range(count):
+            t = 3.0 ** -(count - e) if side == 0 else 1.0 - 3.0 ** -(e + 1)
+            a, b = (1.0 - t) ** 3 - (1.0 - t), t ** 3 - t
+            out_s[k] = s[seg] + t * h
+            for j in range(m):
+                out_q[k, j] = (q[seg, j] + t * (q[seg + 1, j] - q[seg, j])
+                               + h * h / 6.0 * (a * d2[seg, j] + b * d2[seg + 1, j]))
+            src[k] = -1
+            k += 1
+    out_s[k], out_q[k], src[k] = s[n - 1], q[n - 1], n - 1
+    return out_s, out_q, src
+
+
 @jit(nogil=True)
-def timing_kernel(q, s, speed, vmax, amax, jmax, margin, width, slow, max_rounds):
+def timing_kernel(q, s, speed, vmax, amax, jmax, margin, width, slow, max_rounds, jerk_share):
     """The timing loop of timing._time_optimal_numpy: times, v, a, x, peaks, rounds (-1: unbounded)."""
     ds = s[1:] - s[:-1]
     d1, d2 = spline_derivatives(s, q)
     w, kappa, still = stage_rows(ds, d1, d2, amax * margin)
     cap = speed_caps(d1, vmax * margin, speed)
     cap[:-1] = np.minimum(cap[:-1], stage_caps(w, kappa, still))
+    jerky = np.isfinite(jmax).any()
+    d3 = third_derivatives(ds, d2)
+    if jerky:
+        cap = np.minimum(cap, jerk_speed_caps(d3, jmax, jerk_share))
+        cap = np.minimum(cap, rest_caps(s, d1, jmax * margin, 1.0))
+    jscale = np.ones(len(s))
     rounds = 0
     while True:
         x = sweep(ds, w, kappa, cap)
-        times = sweep_times(ds, x)
+        if jerky:
+            x = jerk_smoothed(ds, x, d1, d2, d3, jmax * margin, w, kappa, jscale)
+        times = sweep_times(ds, x, 3.0 if jerky else 2.0)
         for i in range(len(times) - 1):
             if not (times[i + 1] > times[i]) or not np.isfinite(times[i + 1]):
                 return times, d1, d2, x, np.zeros((3, 1, 1)), -1
         vel, acc = time_spline(times, q)
         peaks = segment_peaks(times, q, vel, acc)
         ratio = _ratios(peaks, vmax, amax, jmax)
-        if rounds == max_rounds or not _slow_down(ratio, x, cap, width, slow):
+        if rounds == max_rounds or not _slow_down(ratio, x, cap, jscale, width, slow, jerky):
             return times, vel, acc, x, peaks, rounds
         rounds += 1
 
 
+@jit(nogil=True)
+def refined_timing(q, s, speed, vmax, amax, jmax, margin, width, slow, max_rounds, jerk_share, count):
+    """refine_ends + timing_kernel + the stretch of timing.stretched in one call; k = 0 for unbounded."""
+    d2 = spline_derivatives(s, q)[1]
+    s2, q2, src = refined_ends(s, q, d2, count)
+    sp = np.empty(len(s2) - 1)
+    sp[:count] = speed[0]
+    sp[count:count + len(speed)] = speed
+    sp[count + len(speed):] = speed[-1]
+    times, vel, acc, x, peaks, rounds = timing_kernel(q2, s2, sp, vmax, amax, jmax, margin, width, slow,
+                                                      max_rounds, jerk_share)
+    top = np.zeros((3, 6))
+    if rounds < 0:
+        return q2, src, times, vel, acc, x, top, rounds, 0.0
+    k = 1.0
+    for j in range(peaks.shape[2]):
+        for i in range(peaks.shape[1]):
+            for r in range(3):
+                top[r, j] = max(top[r, j], peaks[r, i, j])
+        k = max(k, top[0, j] / vmax[j], np.sqrt(top[1, j] / amax[j]), np.cbrt(top[2, j] / jmax[j]))
+    if k > 1.0:
+        k *= 1.0 + 1e-12
+    for j in range(6):
+        top[0, j] /= k
+        top[1, j] /= k * k
+        top[2, j] /= k * k * k
+    return q2, src, times * k, vel / k, acc / (k * k), np.sqrt(x) / k, top, rounds, k
+
+
 def time_optimal_compiled(q, s, speed, vmax, amax, jmax) -> Timing:
-    """timing._time_optimal_numpy, compiled: same inputs (validated), same :class:`Timing`."""
-    times, vel, acc, x, peaks, rounds = timing_kernel(q, s, speed, vmax, amax, jmax, SWEEP_MARGIN, WIDTH,
-                                                      SLOW_DOWN, MAX_ROUNDS)
+    """timing._time_optimal_numpy with the end refinement, compiled: validated inputs, the same :class:`Timing`."""
+    q2, src, times, vel, acc, sd, top, rounds, k = refined_timing(
+        q, s, speed, vmax, amax, jmax, SWEEP_MARGIN, WIDTH, SLOW_DOWN, MAX_ROUNDS, JERK_SHARE, END_POINTS)
     if rounds < 0:
         raise ValueError(UNBOUNDED)
-    from .timing import stretched
-    return stretched(times, vel, acc, x, peaks, rounds, vmax, amax, jmax)
+    return Timing(times, vel, acc, sd, top, int(rounds), float(k), q2, src)
