@@ -89,8 +89,9 @@ class Timing:
 
 def path_parameter(q: np.ndarray) -> np.ndarray:
     """Cumulative chord length of the joint path (N,), the default s (m and rad counted alike)."""
-    step = np.sqrt((np.diff(q, axis=0) ** 2).sum(axis=1))
-    return np.r_[0.0, np.cumsum(step)]
+    s = np.zeros(len(q))
+    np.cumsum(np.sqrt((np.diff(q, axis=0) ** 2).sum(axis=1)), out=s[1:])
+    return s
 
 
 def path_speed_limit(s: np.ndarray, cartesian_steps: np.ndarray, cartesian_speed: float) -> np.ndarray:
@@ -417,12 +418,15 @@ def _validated(q, s, max_path_speed) -> tuple[np.ndarray, np.ndarray, np.ndarray
     if q.ndim != 2 or q.shape[1] != 6 or len(q) < 2:
         raise ValueError(f"the joint path must be (N >= 2, 6) waypoints; got shape {q.shape}")
     s = path_parameter(q) if s is None else np.ascontiguousarray(s, dtype=np.float64)
-    if s.shape != (len(q),) or not np.all(np.isfinite(q)) or not np.all(np.isfinite(s)):
+    if s.shape != (len(q),) or not (np.isfinite(q).all() and np.isfinite(s).all()):
         raise ValueError(f"the path parameter must be (N,) = ({len(q)},) finite values, with finite waypoints")
-    if not np.all(np.diff(s) > 0):
-        i = int(np.argmax(~(np.diff(s) > 0)))
+    rising = np.diff(s) > 0
+    if not rising.all():
+        i = int(np.argmax(~rising))
         raise ValueError(f"the path parameter must increase strictly; waypoints {i} and {i + 1} do not "
                          "(drop repeated waypoints)")
+    if max_path_speed is None:
+        return q, s, np.full(len(q) - 1, np.inf)
     speed = np.full(len(q) - 1, np.inf) if max_path_speed is None else np.broadcast_to(
         np.asarray(max_path_speed, dtype=np.float64), (len(q) - 1,)).copy()
     if not np.all(speed > 0):

@@ -100,6 +100,8 @@ def stage_caps(w, kappa, still):
     out = still.copy()
     for i in range(n):
         for a in range(rows):
+            if not np.isfinite(w[i, a]):
+                continue                              # a row that bounds nothing (a locked joint)
             for b in range(a + 1, rows):
                 gap = abs(kappa[i, a] - kappa[i, b])
                 if gap > 0.0:
@@ -321,7 +323,7 @@ def curvature_bounds(ds, x, d1, d2, d3, jmax, floor):
 
 @jit
 def ramp_limited(ds, x, c, w, kappa):
-    """The path speed squared x (N,) lowered so that dx/ds rises by at most c Δs at every waypoint, both ways, as timing.ramp_limited."""
+    """X (N,) with dx/ds rising by at most c Δs at every waypoint, both ways, as timing.ramp_limited."""
     n = len(x)
     rows = w.shape[1]
     for i in range(1, n - 1):                         # forward: the path acceleration rises gradually
@@ -385,7 +387,8 @@ def jerk_smoothed(ds, x, d1, d2, d3, jmax, w, kappa, jscale):
     c = curvature_bounds(ds, x, d1, d2, d3, jmax, X_FLOOR)
     top = 0.0                                         # c beyond twice the profile's own largest is no bound
     for i in range(1, len(x) - 1):
-        top = max(top, abs((x[i + 1] - x[i]) / ds[i] - (x[i] - x[i - 1]) / ds[i - 1]) / (0.5 * (ds[i - 1] + ds[i])))
+        change = abs((x[i + 1] - x[i]) / ds[i] - (x[i] - x[i - 1]) / ds[i - 1])
+        top = max(top, change / (0.5 * (ds[i - 1] + ds[i])))
     for i in range(len(c)):
         c[i] = min(c[i] * jscale[i], 2.0 * top)
     return semiconvex_minorant(ds, ramp_limited(ds, x.copy(), c, w, kappa), c)
