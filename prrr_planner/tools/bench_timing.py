@@ -5,8 +5,10 @@ For r = 3, random 221-point circles (radius 0.175 m) and the demo paths, each is
 by ``core/execution/timing.time_optimal`` under the example joint limits, without a Cartesian
 speed maximum (the joints' box limits alone, the problem toppra solves). Prints per path family
 the largest |v| / v_max and |a| / a_max of the quintics sampled at 1 kHz (and |jerk| / j_max with
-``--jerk``), the duration over toppra's (same spline, 4x grid points, velocity and acceleration
-box limits) and the timing wall time p50 / p95, compiled and numpy.
+``--jerk``; ``--max-jerk`` sets other jerk limits), the duration over toppra's (velocity and
+acceleration limits only, so with jerk limits the ratio is the price of the jerk bound; same
+spline, 4x grid points), the slow-down rounds and the timing wall time p50 / p95, compiled and
+numpy.
 
     OMP_NUM_THREADS=1 python -m prrr_planner.tools.bench_timing --cases 50
 """
@@ -33,12 +35,16 @@ EXAMPLE_LIMITS = {
 }
 
 
-def example_limits(names, jerk: bool):
+def example_limits(names, jerk: bool, max_jerk: tuple[float, float] | None = None):
+    """The example limits; ``max_jerk`` (revolute rad/s³, prismatic m/s³) replaces the example jerks."""
     data = {}
     for name in names:
-        entry = dict(EXAMPLE_LIMITS["prismatic" if name.startswith("prismatic") else "revolute"])
+        prismatic = name.startswith("prismatic")
+        entry = dict(EXAMPLE_LIMITS["prismatic" if prismatic else "revolute"])
         if not jerk:
             entry["has_jerk_limits"] = False
+        elif max_jerk is not None:
+            entry["max_jerk"] = float(max_jerk[1] if prismatic else max_jerk[0])
         data[name] = entry
     return parse_joint_limits(data, names)
 
@@ -96,11 +102,13 @@ def report(name: str, rows: list[dict]) -> None:
     ratio = np.array([r["ratio"] for r in rows])
     c = np.concatenate([r["compiled"] for r in rows])
     n = np.concatenate([r["numpy"] for r in rows]) if rows[0]["numpy"] else np.array([np.nan])
+    numpy_p50 = f"{np.percentile(n, 50):.0f} ms" if np.isfinite(n).all() else "-"
     rounds = [r["rounds"] for r in rows]
     print(f"{name:22s} {len(rows):3d} paths  max|v|/vmax {share[0]:.4f}  max|a|/amax {share[1]:.4f}  "
           f"max|j|/jmax {share[2]:.4f}  duration/toppra median {np.median(ratio):.4f} max {ratio.max():.4f}  "
-          f"rounds max {max(rounds)}  compiled p50 {np.percentile(c, 50):.2f} p95 {np.percentile(c, 95):.2f} ms  "
-          f"numpy p50 {np.nanpercentile(n, 50):.0f} ms")
+          f"rounds median {np.median(rounds):.0f} max {max(rounds)}  "
+          f"compiled p50 {np.percentile(c, 50):.2f} p95 {np.percentile(c, 95):.2f} ms  "
+          f"numpy p50 {numpy_p50}")
 
 
 def main(argv=None) -> int:
@@ -111,10 +119,12 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=20, help="compiled timings per path")
     ap.add_argument("--numpy-repeats", type=int, default=1, help="numpy reference timings per path (0: none)")
     ap.add_argument("--jerk", action="store_true", help="apply the example jerk limits too")
+    ap.add_argument("--max-jerk", type=float, nargs=2, metavar=("REVOLUTE", "PRISMATIC"),
+                    help="with --jerk: these jerk limits (rad/s^3, m/s^3) instead of the example's")
     args = ap.parse_args(argv)
     planner = RedundancyPlanner.from_files(default_robot_yaml(), default_map(3))
     names = planner.robot.config.joint_names
-    lim = example_limits(names, args.jerk)
+    lim = example_limits(names, args.jerk, args.max_jerk)
     print(lim.describe())
     tm.time_optimal(np.linspace(np.zeros(6), np.ones(6), 5), lim)          # compile (or load the cache)
     families = {"random circles r 0.175": feasible_circles(planner, args.cases, np.random.default_rng(args.seed))}
