@@ -289,3 +289,48 @@ def test_unlimited_joints_allowed_but_an_unbounded_timing_refused(paths):
 def test_malformed_paths_are_refused(q, s, speed, match):
     with pytest.raises(ValueError, match=match):
         tm.time_optimal(q, limits(), s=s, max_path_speed=speed)
+
+
+def test_semiconvex_minorant_is_the_largest_below_with_bounded_fall_of_the_slope():
+    rng = np.random.default_rng(3)
+    ds = rng.uniform(0.5, 1.5, 40)
+    x = np.r_[0.0, rng.uniform(1.0, 4.0, 39), 0.0]
+    c = np.r_[np.inf, np.full(39, 0.05), np.inf]
+    out = tm.semiconvex_minorant(ds, x, c)
+    assert np.all(out <= x) and np.all(out >= 0.0)
+    slope = np.diff(out) / ds
+    mid = 0.5 * (ds[:-1] + ds[1:])
+    assert np.all(np.diff(slope) >= -0.05 * mid * (1 + 1e-9) - 1e-12)
+    # a profile that already obeys the bound (a wide parabola) is kept as it is
+    s = np.r_[0.0, np.cumsum(ds)]
+    smooth = 0.01 * s * (s[-1] - s)
+    np.testing.assert_allclose(tm.semiconvex_minorant(ds, smooth, c), smooth, rtol=1e-9, atol=1e-12)
+
+
+def test_ramp_limited_bounds_the_rise_of_the_slope_both_ways():
+    ds = np.full(30, 0.1)
+    x = np.r_[0.0, np.full(29, 4.0), 0.0]                   # jumps up at the start, down at the end
+    c = np.r_[np.inf, np.full(29, 20.0), np.inf]
+    w = np.full((30, 12), np.inf)
+    out = tm.ramp_limited(ds, x.copy(), c, w, np.zeros((30, 12)))
+    slope = np.diff(out) / ds
+    assert np.all(out <= x)
+    assert np.all(np.diff(slope)[1:] <= 20.0 * 0.1 * (1 + 1e-9))  # after the first segment, rising gradually
+    assert out[15] == 4.0                                   # and only as much lower as the ramps need
+
+
+@pytest.mark.parametrize("compiled", MODES)
+@pytest.mark.parametrize("jerks, factor", [((1000.0, 50.0), 1.08), ((200.0, 10.0), 1.5)])
+def test_jerk_limits_cost_little_time(paths, compiled, jerks, factor):
+    # the jerk bound is part of the sweep, not met by slowing down afterwards: the duration stays near
+    # the velocity/acceleration optimum (toppra's) and within the limits, in a few rounds
+    q = paths["circle"]
+    revolute, prismatic = jerks
+    lim = limits(True, **{n: {"max_jerk": prismatic if n.startswith("prismatic") else revolute}
+                          for n in JOINT_NAMES})
+    s = tm.path_parameter(q)
+    reference = toppra_duration(q, s, limits(), np.linspace(0.0, s[-1], 4 * len(s)))
+    timing = tm.time_optimal(q, lim, s=s, compiled=compiled)
+    assert_within(timing, q, lim)
+    assert timing.duration <= factor * reference
+    assert timing.rounds <= 20 and timing.stretch == 1.0

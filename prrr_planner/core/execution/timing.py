@@ -33,8 +33,8 @@ from scipy.interpolate import CubicSpline, make_interp_spline
 
 from ..kinematics.limits import JointLimits
 
-SWEEP_MARGIN = 0.995   # the sweep aims this far inside the limits, so the quintics' small overshoots fit
-SLOW_DOWN = 0.98        # extra factor on a segment's x when it is slowed down (fewer rounds)
+SWEEP_MARGIN = 0.997   # the sweep aims this far inside the limits, so the quintics' small overshoots fit
+SLOW_DOWN = 0.99        # extra factor on a segment's x when it is slowed down (fewer rounds)
 WIDTH = 3              # half-width of a slow-down, segments
 JERK_SHARE = 0.5       # share of a jerk limit the path's own q''' ṡ³ may take (the rest changes s̈)
 JERK_FLOOR = 0.25      # share of a jerk limit always left to the change of s̈
