@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 
 from prrr_planner.core import jit
 from prrr_planner.core.execution import timing as tm
+from prrr_planner.core.execution import timing_jerk as tj
 from prrr_planner.core.kinematics.limits import JOINT_NAMES, parse_joint_limits
 from prrr_planner.tools.paths import circle
 
@@ -296,7 +297,7 @@ def test_semiconvex_minorant_is_the_largest_below_with_bounded_fall_of_the_slope
     ds = rng.uniform(0.5, 1.5, 40)
     x = np.r_[0.0, rng.uniform(1.0, 4.0, 39), 0.0]
     c = np.r_[np.inf, np.full(39, 0.05), np.inf]
-    out = tm.semiconvex_minorant(ds, x, c)
+    out = tj.semiconvex_minorant(ds, x, c)
     assert np.all(out <= x) and np.all(out >= 0.0)
     slope = np.diff(out) / ds
     mid = 0.5 * (ds[:-1] + ds[1:])
@@ -304,7 +305,7 @@ def test_semiconvex_minorant_is_the_largest_below_with_bounded_fall_of_the_slope
     # a profile that already obeys the bound (a wide parabola) is kept as it is
     s = np.r_[0.0, np.cumsum(ds)]
     smooth = 0.01 * s * (s[-1] - s)
-    np.testing.assert_allclose(tm.semiconvex_minorant(ds, smooth, c), smooth, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(tj.semiconvex_minorant(ds, smooth, c), smooth, rtol=1e-9, atol=1e-12)
 
 
 def test_ramp_limited_bounds_the_rise_of_the_slope_both_ways():
@@ -312,7 +313,7 @@ def test_ramp_limited_bounds_the_rise_of_the_slope_both_ways():
     x = np.r_[0.0, np.full(29, 4.0), 0.0]                   # jumps up at the start, down at the end
     c = np.r_[np.inf, np.full(29, 20.0), np.inf]
     w = np.full((30, 12), np.inf)
-    out = tm.ramp_limited(ds, x.copy(), c, w, np.zeros((30, 12)))
+    out = tj.ramp_limited(ds, x.copy(), c, w, np.zeros((30, 12)))
     slope = np.diff(out) / ds
     assert np.all(out <= x)
     assert np.all(np.diff(slope)[1:] <= 20.0 * 0.1 * (1 + 1e-9))  # after the first segment, rising gradually
