@@ -15,7 +15,9 @@ the two adjacent segments' u (0 at both ends: the robot is at rest there, accele
 quintics then differ a little from the constant-u profile; :func:`segment_peaks` finds the exact
 peaks of |v|, |a| and |jerk| of every quintic (continuous time, not only at 1 kHz), and every
 segment beyond a limit is slowed down (its waypoints' x capped below what the sweep gave) and the
-sweep rerun, a few rounds. Jerk limits are met the same way. If rounds run out, the whole timing is
+sweep rerun, a few rounds. With jerk limits, :mod:`.timing_jerk` first lowers the swept x so that
+the path acceleration changes at a bounded rate (and starts and stops at the path jerk), and a
+segment beyond a jerk limit tightens that bound locally. If rounds run out, the whole timing is
 stretched uniformly, which scales the quintics exactly (v / k, a / k², jerk / k³), so the result is
 always within every limit.
 
@@ -32,10 +34,11 @@ import numpy as np
 from scipy.interpolate import CubicSpline, make_interp_spline
 
 from ..kinematics.limits import JointLimits
+from .timing_jerk import jerk_smoothed, jerk_speed_caps, rest_caps, third_derivatives
 
-SWEEP_MARGIN = 0.999   # the sweep aims this far inside the limits, so the quintics' small overshoots fit
-SLOW_DOWN = 0.995       # extra factor on a segment's x when it is slowed down (fewer rounds)
-WIDTH = 2              # half-width of a slow-down, segments
+SWEEP_MARGIN = 0.997   # the sweep aims this far inside the limits, so the quintics' small overshoots fit
+SLOW_DOWN = 0.99        # extra factor on a segment's x when it is slowed down (fewer rounds)
+WIDTH = 3              # half-width of a slow-down, segments
 END_POINTS = 3         # waypoints inserted in the first and the last segment (at 1/27, 1/9, 1/3)
 MAX_ROUNDS = 60        # slow-down rounds before the uniform stretch
 UNBOUNDED = ("the timing is unbounded: some moving joint has neither a velocity nor an acceleration limit "
@@ -85,8 +88,9 @@ class Timing:
 
 def path_parameter(q: np.ndarray) -> np.ndarray:
     """Cumulative chord length of the joint path (N,), the default s (m and rad counted alike)."""
-    step = np.sqrt((np.diff(q, axis=0) ** 2).sum(axis=1))
-    return np.r_[0.0, np.cumsum(step)]
+    s = np.zeros(len(q))
+    np.cumsum(np.sqrt((np.diff(q, axis=0) ** 2).sum(axis=1)), out=s[1:])
+    return s
 
 
 def path_speed_limit(s: np.ndarray, cartesian_steps: np.ndarray, cartesian_speed: float) -> np.ndarray:
@@ -179,10 +183,15 @@ def sweep(ds, w, kappa, cap) -> np.ndarray:
     return x
 
 
-def sweep_times(ds, x) -> np.ndarray:
-    """Waypoint times (N,) of the swept x: Δt = 2 Δs / (ṡ_i + ṡ_{i+1}) (u constant on a segment)."""
+def sweep_times(ds, x, rest: float = 2.0) -> np.ndarray:
+    """Waypoint times (N,) of the swept x: Δt = 2 Δs / (ṡ_i + ṡ_{i+1}) (u constant on a segment).
+
+    A segment with one end at rest takes ``rest`` Δs / ṡ instead: 2 at constant s̈, 3 for a start at
+    constant path jerk (s = J t³ / 6, ṡ = J t² / 2, so t = 3 s / ṡ).
+    """
     sd = np.sqrt(x)
-    return np.r_[0.0, np.cumsum(2.0 * ds / (sd[:-1] + sd[1:]))]
+    factor = np.where((sd[:-1] == 0) | (sd[1:] == 0), rest, 2.0)
+    return np.r_[0.0, np.cumsum(factor * ds / (sd[:-1] + sd[1:]))]
 
 
 def time_spline(times, q) -> tuple[np.ndarray, np.ndarray]:
@@ -262,29 +271,36 @@ def segment_peaks(times, q, vel, acc) -> np.ndarray:
     return np.stack([vel_peak / T, acc_peak / T ** 2, jerk / T ** 3])
 
 
-def _slow_down(ratio, x, cap, width: int) -> bool:
+def _slow_down(ratio, x, cap, jscale, width: int, jerky: bool) -> bool:
     """Lower the caps around every segment beyond a limit; whether any was.
 
     ``ratio`` (3, N-1) are the segments' peaks over the limits (v, a, jerk). Lowering x at the two
     waypoints of a segment alone would make u = Δx / (2 Δs) jump at them (Δs is small), which
     overshoots the next quintics; so x is scaled by a smooth (cosine) dip ``width`` segments wide on
-    each side, down to the factor the violation needs at its centre.
+    each side, down to the factor the violation needs at its centre. With jerk limits (``jerky``) a
+    segment beyond its jerk limit mostly tightens the jerk bound ``jscale`` (N,) of :func:`jerk_smoothed`
+    by the same kind of dip (lowering x alone would make a new change of s̈ there); x then dips by
+    ``SLOW_DOWN`` only, for the jerk terms that s̈ does not change (q''' ṡ³).
     """
     over = (ratio > 1.0).any(axis=0)
     if not over.any():
         return False
     with np.errstate(divide="ignore"):
-        need = np.min(np.stack([ratio[0] ** -2.0, ratio[1] ** -1.0, ratio[2] ** (-2.0 / 3.0)]), axis=0)
-    need = np.minimum(need, 1.0) * SLOW_DOWN
+        jerk_need = np.ones(len(x) - 1) if jerky else ratio[2] ** (-2.0 / 3.0)
+        need = np.min(np.stack([ratio[0] ** -2.0, ratio[1] ** -1.0, jerk_need]), axis=0)
+        jneed = np.where(jerky & (ratio[2] > 1.0), SLOW_DOWN / ratio[2], 1.0)
+    need = np.minimum(np.minimum(need, 1.0) * SLOW_DOWN, 1.0)
     n = len(x)
-    factor = np.ones(n)
+    factor, jfactor = np.ones(n), np.ones(n)
     offsets = np.arange(-width, width + 2)
     dip = 0.5 * (1.0 + np.cos(np.pi * np.clip(np.abs(offsets - 0.5) - 0.5, 0, None) / (width + 0.5)))
     for i in np.flatnonzero(over):
         k = i + offsets
         ok = (k >= 0) & (k < n)
         factor[k[ok]] = np.minimum(factor[k[ok]], 1.0 - (1.0 - need[i]) * dip[ok])
+        jfactor[k[ok]] = np.minimum(jfactor[k[ok]], 1.0 - (1.0 - jneed[i]) * dip[ok])
     np.minimum(cap, factor * x, out=cap, where=factor < 1.0)
+    jscale *= jfactor
     return True
 
 
@@ -298,12 +314,15 @@ def _validated(q, s, max_path_speed) -> tuple[np.ndarray, np.ndarray, np.ndarray
     if q.ndim != 2 or q.shape[1] != 6 or len(q) < 2:
         raise ValueError(f"the joint path must be (N >= 2, 6) waypoints; got shape {q.shape}")
     s = path_parameter(q) if s is None else np.ascontiguousarray(s, dtype=np.float64)
-    if s.shape != (len(q),) or not np.all(np.isfinite(q)) or not np.all(np.isfinite(s)):
+    if s.shape != (len(q),) or not (np.isfinite(q).all() and np.isfinite(s).all()):
         raise ValueError(f"the path parameter must be (N,) = ({len(q)},) finite values, with finite waypoints")
-    if not np.all(np.diff(s) > 0):
-        i = int(np.argmax(~(np.diff(s) > 0)))
+    rising = np.diff(s) > 0
+    if not rising.all():
+        i = int(np.argmax(~rising))
         raise ValueError(f"the path parameter must increase strictly; waypoints {i} and {i + 1} do not "
                          "(drop repeated waypoints)")
+    if max_path_speed is None:
+        return q, s, np.full(len(q) - 1, np.inf)
     speed = np.full(len(q) - 1, np.inf) if max_path_speed is None else np.broadcast_to(
         np.asarray(max_path_speed, dtype=np.float64), (len(q) - 1,)).copy()
     if not np.all(speed > 0):
@@ -317,17 +336,24 @@ def _time_optimal_numpy(q, s, speed, vmax, amax, jmax) -> Timing:
     w, kappa, still = stage_rows(ds, d1, d2, amax * SWEEP_MARGIN)
     cap = speed_caps(d1, vmax * SWEEP_MARGIN, speed)
     cap[:-1] = np.minimum(cap[:-1], stage_caps(w, kappa, still))
+    jerky = bool(np.isfinite(jmax).any())
+    d3 = third_derivatives(ds, d2)
+    if jerky:
+        cap = np.minimum(np.minimum(cap, jerk_speed_caps(d3, jmax)), rest_caps(s, d1, jmax * SWEEP_MARGIN))
+    jscale = np.ones(len(s))
     top = np.stack([vmax, amax, jmax])[:, None, :]
     rounds = 0
     while True:
         x = sweep(ds, w, kappa, cap)
-        times = sweep_times(ds, x)
+        if jerky:
+            x = jerk_smoothed(ds, x, d1, d2, d3, jmax * SWEEP_MARGIN, w, kappa, jscale)
+        times = sweep_times(ds, x, 3.0 if jerky else 2.0)
         if not np.all(np.isfinite(times)) or not np.all(np.diff(times) > 0):
             raise ValueError(UNBOUNDED)
         vel, acc = time_spline(times, q)
         peaks = segment_peaks(times, q, vel, acc)
         ratio = np.max(peaks / top, axis=2)
-        if rounds == MAX_ROUNDS or not _slow_down(ratio, x, cap, WIDTH):
+        if rounds == MAX_ROUNDS or not _slow_down(ratio, x, cap, jscale, WIDTH, jerky):
             break
         rounds += 1
     return stretched(times, vel, acc, x, peaks, rounds, vmax, amax, jmax)
@@ -413,16 +439,9 @@ def time_optimal(q, limits: JointLimits, *, s=None, max_path_speed=None, compile
     if len(q) == 2:
         return dataclasses.replace(rest_to_rest(q, s, speed, vmax, amax, jmax), positions=q, source=np.arange(2))
     from .. import jit
-    use = jit.use_compiled(True if compiled is None else compiled)
-    if use:
-        from . import timing_compiled as tc
-        d2 = tc.spline_derivatives(s, q)[1]
-    else:
-        d2 = spline_derivatives(s, q)[1]
-    s, q, source = refined_ends(s, q, d2)
+    if jit.use_compiled(True if compiled is None else compiled):
+        from . import timing_compiled
+        return timing_compiled.time_optimal_compiled(q, s, speed, vmax, amax, jmax)
+    s, q, source = refined_ends(s, q, spline_derivatives(s, q)[1])
     speed = np.r_[np.repeat(speed[0], END_POINTS), speed, np.repeat(speed[-1], END_POINTS)]
-    if use:
-        timing = tc.time_optimal_compiled(q, s, speed, vmax, amax, jmax)
-    else:
-        timing = _time_optimal_numpy(q, s, speed, vmax, amax, jmax)
-    return dataclasses.replace(timing, positions=q, source=source)
+    return dataclasses.replace(_time_optimal_numpy(q, s, speed, vmax, amax, jmax), positions=q, source=source)
