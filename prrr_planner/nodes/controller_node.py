@@ -152,8 +152,12 @@ class ControllerNode(Node):
         given = ~np.isnan(cmd.velocities).all(axis=1)
         if given.any() and not given.all():
             raise MessageError("give velocities for every point or for none")
+        with_acc = ~np.isnan(cmd.accelerations).all(axis=1)
+        if with_acc.any() and not (with_acc.all() and given.all()):
+            raise MessageError("give accelerations for every point (with velocities) or for none")
         accepted = self.sim.accept(cmd.stamp[0] * protocol.NS_PER_S + cmd.stamp[1], cmd.times, cmd.positions,
-                                   cmd.velocities if given.all() else None, self._now_ns)
+                                   cmd.velocities if given.all() else None, self._now_ns,
+                                   accelerations=cmd.accelerations if with_acc.all() else None)
         times = accepted.trajectory.times
         answer = protocol.accepted_values(stamp_key_of(data), accepted.start_ns, accepted.now_ns)
         self.diagnostics.report(protocol.EXECUTION_STATUS, "ok", f"accepted {len(times)} waypoints over "

@@ -322,7 +322,8 @@ class PlannerNode(Node):
                                                       self.get_clock().now().to_msg()))
         self.pub_trajectory.publish(encode_joint_trajectory(cfg.joint_names, traj.times, traj.positions,
                                                             traj.velocities, settings.frame_id,
-                                                            stamp=divmod(start_ns, protocol.NS_PER_S)))
+                                                            stamp=divmod(start_ns, protocol.NS_PER_S),
+                                                            accelerations=traj.accelerations))
 
     def _confirm(self, start_ns: int, settings: PlannerNodeSettings, plan: Plan) -> None:
         """Commit the sent trajectory once the controller accepts it; roll back if it refuses or never answers."""

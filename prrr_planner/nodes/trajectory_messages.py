@@ -7,6 +7,7 @@ serialized bytes into the same) and checked once, as joint_trajectory_controller
 
 from __future__ import annotations
 
+import dataclasses
 from array import array
 from dataclasses import dataclass
 
@@ -64,7 +65,7 @@ class TrajectoryArrays:
         time_from_start of each point, s.
     counts : ndarray of int64, shape (T, 4)
         Lengths of each point's positions, velocities, accelerations and effort.
-    positions, velocities : ndarray of float64, shapes (counts[:, 0].sum(),) and (counts[:, 1].sum(),)
+    positions, velocities, accelerations : ndarray of float64, shapes (counts[:, j].sum(),)
         All points' values, concatenated in message order.
     """
 
@@ -75,6 +76,7 @@ class TrajectoryArrays:
     counts: np.ndarray
     positions: np.ndarray
     velocities: np.ndarray
+    accelerations: np.ndarray = dataclasses.field(default_factory=lambda: np.empty(0))
 
 
 @dataclass(frozen=True)
@@ -92,6 +94,8 @@ class TrajectoryCommand:
         m or rad, within the joint limits.
     velocities : ndarray, shape (T, K)
         m/s or rad/s; NaN rows where the point gave none.
+    accelerations : ndarray, shape (T, K)
+        m/s² or rad/s²; NaN rows where the point gave none.
     """
 
     stamp_s: float
@@ -100,6 +104,7 @@ class TrajectoryCommand:
     times: np.ndarray
     positions: np.ndarray
     velocities: np.ndarray
+    accelerations: np.ndarray | None = None
 
 
 def check_trajectory_head(names, n_points: int, joint_names, max_points: int | None = None) -> list[int]:
@@ -127,9 +132,11 @@ def joint_trajectory_arrays(msg: JointTrajectory) -> TrajectoryArrays:
     empty = np.empty(0)
     pos = np.concatenate([empty, *(np.asarray(p.positions, dtype=np.float64) for p in pts)])
     vel = np.concatenate([empty, *(np.asarray(p.velocities, dtype=np.float64) for p in pts)])
+    acc = np.concatenate([empty, *(np.asarray(p.accelerations, dtype=np.float64) for p in pts)])
     return TrajectoryArrays(stamp=(int(msg.header.stamp.sec), int(msg.header.stamp.nanosec)),
                             frame_id=msg.header.frame_id, joint_names=tuple(msg.joint_names),
-                            times=tfs[:, 0] + tfs[:, 1] * 1e-9, counts=counts, positions=pos, velocities=vel)
+                            times=tfs[:, 0] + tfs[:, 1] * 1e-9, counts=counts, positions=pos, velocities=vel,
+                            accelerations=acc)
 
 
 def check_trajectory(ta: TrajectoryArrays, joint_names, lower, upper,
@@ -169,6 +176,11 @@ def check_trajectory(ta: TrajectoryArrays, joint_names, lower, upper,
         raise MessageError("trajectory has non-finite positions or times")
     if not np.all(np.isfinite(vel[given])):
         raise MessageError("trajectory has non-finite velocities")
+    with_acc = counts[:, 2] == k
+    acc = np.full((n, k), np.nan)
+    acc[with_acc] = np.asarray(ta.accelerations, dtype=np.float64).reshape(-1, k)[:, order]
+    if not np.all(np.isfinite(acc[with_acc])):
+        raise MessageError("trajectory has non-finite accelerations")
     if times[0] < 0 or np.any(np.diff(times) <= 0):
         raise MessageError("time_from_start must be >= 0 and strictly increasing")
     below, above = pos < lower, pos > upper
@@ -177,7 +189,7 @@ def check_trajectory(ta: TrajectoryArrays, joint_names, lower, upper,
         raise MessageError(f"point {i}: {joint_names[j]} = {pos[i, j]:.4f} is outside its limits "
                            f"[{lower[j]:.4f}, {upper[j]:.4f}]")
     return TrajectoryCommand(stamp_s=ta.stamp[0] + ta.stamp[1] * 1e-9, stamp=(int(ta.stamp[0]), int(ta.stamp[1])),
-                             frame_id=ta.frame_id, times=times, positions=pos, velocities=vel)
+                             frame_id=ta.frame_id, times=times, positions=pos, velocities=vel, accelerations=acc)
 
 
 def trajectory_arrays(msg: JointTrajectory, joint_names, lower, upper,

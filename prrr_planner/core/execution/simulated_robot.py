@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import Enum
 
 import numpy as np
@@ -59,6 +59,7 @@ class TakeOver:
     positions: np.ndarray
     velocities: np.ndarray
     pose: np.ndarray
+    accelerations: np.ndarray = field(default_factory=lambda: np.zeros(6))
 
 
 @dataclass(frozen=True)
@@ -111,13 +112,15 @@ class SimulatedRobot:
         self._running = None                  # the segment the last step executed
 
     # -- the take-over rule -----------------------------------------------------------------------
-    def accept(self, stamp_ns: int, times, positions, velocities, clock: Callable[[], int]) -> Accepted:
+    def accept(self, stamp_ns: int, times, positions, velocities, clock: Callable[[], int], *,
+               accelerations=None) -> Accepted:
         """Schedule a checked trajectory (joint order, limits and times already checked) by the take-over rule.
 
         Parameters
         ----------
         stamp_ns : its header stamp, ns; 0 = now.
-        times : (T,) s from its start; positions (T, 6); velocities (T, 6) or None.
+        times : (T,) s from its start; positions (T, 6); velocities (T, 6) or None; accelerations (T, 6) or
+            None (with velocities: quintics, the controller's rule).
         clock : the current time, ns (read before and after the validation).
 
         Raises
@@ -127,7 +130,7 @@ class SimulatedRobot:
             over, a motion that does not assemble, or a validation that outlasted the start of a motion.
         """
         take_over = self.take_over(stamp_ns, clock())
-        trajectory = self.prepare(take_over, times, positions, velocities)
+        trajectory = self.prepare(take_over, times, positions, velocities, accelerations)
         with self.lock:
             now = clock()
             if take_over.start_ns < now and not self.timeline.at_rest_after(now):
@@ -153,12 +156,13 @@ class SimulatedRobot:
                 start = stamp_ns
             ref = self.timeline.sample(start)
             pose = self._pose_at(ref) if ref.segment is not None else self.pose.copy()
-        return TakeOver(int(start), ref.positions, ref.velocities, pose)
+        return TakeOver(int(start), ref.positions, ref.velocities, pose, ref.accelerations)
 
-    def prepare(self, take_over: TakeOver, times, positions, velocities) -> JointTrajectory:
+    def prepare(self, take_over: TakeOver, times, positions, velocities, accelerations=None) -> JointTrajectory:
         """The trajectory as it will run from ``take_over``, checked as executed (Refused if not safe)."""
         times, pos = np.asarray(times, dtype=np.float64), np.asarray(positions, dtype=np.float64)
         vel = None if velocities is None else np.asarray(velocities, dtype=np.float64)
+        acc = None if accelerations is None or vel is None else np.asarray(accelerations, dtype=np.float64)
         if times[0] == 0.0:
             off = np.abs(pos[0] - take_over.positions).max()
             if off > START_TOLERANCE:
@@ -170,11 +174,13 @@ class SimulatedRobot:
             times, pos = np.r_[0.0, times], np.vstack([take_over.positions, pos])
             if vel is not None:
                 vel = np.vstack([take_over.velocities, vel])
-        check = check_motion(self.robot, JointTrajectory(times, pos, vel), start_pose=take_over.pose,
+            if acc is not None:
+                acc = np.vstack([take_over.accelerations, acc])
+        check = check_motion(self.robot, JointTrajectory(times, pos, vel, accelerations=acc), start_pose=take_over.pose,
                              min_dexterity=0.0)
         if not check.ok:
             raise Refused(check.reason)
-        trajectory = JointTrajectory(times, pos, vel, check.poses, 0, check.min_dexterity)
+        trajectory = JointTrajectory(times, pos, vel, check.poses, 0, check.min_dexterity, acc)
         trajectory.sample(0.0)                 # build its spline here, not in the first step of the execution
         return trajectory
 

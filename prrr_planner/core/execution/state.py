@@ -22,12 +22,17 @@ class RobotState:
     joints : (6,) λ_1..3 [m], θ_1..3 [rad], in ``RobotConfig.joint_names`` order.
     velocities : (6,) joint velocities [m/s, rad/s]; zeros for a robot at rest.
     accelerations : (6,) joint accelerations [m/s², rad/s²]; zeros for a robot at rest.
+    running : the trajectory the robot is moving on (None if unknown or at rest), and ``running_t`` the
+        time on it, s, at which this state holds: a moving robot then stops along its own path (see
+        :func:`~prrr_planner.core.execution.stop.smooth_stop`).
     """
 
     pose: np.ndarray
     joints: np.ndarray
     velocities: np.ndarray = field(default_factory=lambda: np.zeros(6))
     accelerations: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    running: object = field(default=None, compare=False, repr=False)
+    running_t: float = 0.0
 
     def __post_init__(self):
         for name, shape in (("pose", (3,)), ("joints", (6,)), ("velocities", (6,)), ("accelerations", (6,))):

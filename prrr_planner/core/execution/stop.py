@@ -28,9 +28,9 @@ class Stop:
 
     Attributes
     ----------
-    times : (2,) 0 and the stop's duration D, s.
-    positions, velocities, accelerations : (2, 6) at both ends (zeros at the end), m and rad.
-    poses : (2, 3) platform poses at both ends (x, y [m], φ [rad]).
+    times : (n,) 0 .. the stop's duration D, s (n = 2 for the quintic stop).
+    positions, velocities, accelerations : (n, 6) at the waypoints (zeros at the end), m and rad.
+    poses : (n, 3) platform poses at the waypoints (x, y [m], φ [rad]).
     success : a stop within the limits exists and its end assembles.
     message : why not, or a summary.
     """
@@ -69,8 +69,71 @@ def stop_duration(q0, v0, a0, limits: JointLimits) -> float:
     return hi
 
 
+STOP_STEP = 0.01        # s between the waypoints of a stop along the running motion
+
+
+def _scaled(trajectory, t0: float, D: float, times: np.ndarray) -> tuple[np.ndarray, ...]:
+    """q(τ(t)) and its first two time derivatives: τ' = 1 - 3u² + 2u³, u = t / D, from ``t0`` on ``trajectory``.
+
+    τ'' = -(6u - 6u²) / D vanishes at both ends, so the acceleration is continuous where the stop begins
+    and the robot is at rest (v = a = 0) where it ends, at τ(D) = t0 + D / 2.
+    """
+    u = times / D
+    tau = t0 + times - D * (u ** 3 - 0.5 * u ** 4)
+    d1 = 1.0 - 3.0 * u ** 2 + 2.0 * u ** 3
+    d2 = -(6.0 * u - 6.0 * u ** 2) / D
+    js = trajectory.sample(tau)
+    qd1, qd2 = js.velocities, js.accelerations
+    return js.positions, qd1 * d1[:, None], qd2 * (d1 ** 2)[:, None] + qd1 * d2[:, None]
+
+
+def _along(trajectory, t0: float, D: float) -> tuple[np.ndarray, ...]:
+    n = max(int(np.ceil(D / STOP_STEP)), 2)
+    times = np.linspace(0.0, D, n + 1)
+    q, v, a = _scaled(trajectory, t0, D, times)
+    v[-1], a[-1] = 0.0, 0.0
+    return times, q, v, a
+
+
+def _along_ratio(trajectory, t0, D, vmax, amax, jmax) -> float:
+    times, q, v, a = _along(trajectory, t0, D)
+    peaks = segment_peaks(times, q, v, a).max(axis=1)
+    return float(max((peaks[0] / vmax).max(), (peaks[1] / amax).max(), (peaks[2] / jmax).max()))
+
+
+def stop_along(robot: Robot, start, limits: JointLimits) -> Stop | None:
+    """Stop on the running motion's own path (time-scaled), or None if no D up to 8 s keeps the limits.
+
+    The velocity never exceeds the running motion's (τ' <= 1), so a robot moving at its limits can stop.
+    """
+    traj, t0 = start.running, float(start.running_t)
+    vmax, amax, jmax = limits.max_velocity, limits.max_acceleration, limits.max_jerk
+    D = max(2.0 * float(np.max(np.abs(start.velocities) / amax)), 0.02)
+    while _along_ratio(traj, t0, D, vmax, amax, jmax) > 1.0:
+        D *= 1.5
+        if D > 8.0:
+            return None
+    times, q, v, a = _along(traj, t0, D)
+    q[0], v[0], a[0] = start.joints, start.velocities, start.accelerations   # the state itself, exactly
+    poses = np.full((len(times), 3), np.nan)
+    poses[0] = start.pose
+    for i in range(1, len(times)):
+        fk = robot.forward_kinematics(q[i, 3:], q[i, :3], poses[i - 1])
+        if not fk.converged:
+            return None
+        poses[i] = fk.pose
+    return Stop(times, q, v, a, poses, True, f"stop along the running motion in {D * 1e3:.0f} ms")
+
+
 def smooth_stop(robot: Robot, start, limits: JointLimits) -> Stop:
-    """Bring ``start`` (a moving :class:`~prrr_planner.core.motion.RobotState`) to rest within ``limits``."""
+    """Bring ``start`` (a moving :class:`~prrr_planner.core.motion.RobotState`) to rest within ``limits``.
+
+    Along the running motion when ``start.running`` is known (:func:`stop_along`), else by one quintic.
+    """
+    if getattr(start, "running", None) is not None and getattr(start.running, "accelerations", None) is not None:
+        along = stop_along(robot, start, limits)
+        if along is not None:
+            return along
     q0 = np.asarray(start.joints, dtype=np.float64)
     v0 = np.asarray(start.velocities, dtype=np.float64)
     a0 = np.asarray(getattr(start, "accelerations", np.zeros(6)), dtype=np.float64)

@@ -10,7 +10,7 @@ Times are integer nanoseconds (ROS time), so that differences of absolute times 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -35,6 +35,7 @@ class TimelineSample:
     segment : the segment running at that time, or None while holding the initial state.
     waypoint : index i of the waypoints i, i + 1 of ``segment`` being interpolated (0 if none).
     t : time since the segment's start, s (0 if none).
+    accelerations : (6,) joint accelerations (m/s², rad/s²; 0 where the spline has none or while holding).
     """
 
     positions: np.ndarray
@@ -42,6 +43,7 @@ class TimelineSample:
     segment: Segment | None
     waypoint: int
     t: float
+    accelerations: np.ndarray = field(default_factory=lambda: np.zeros(6))
 
     def between_waypoints(self, characteristic_length: float) -> tuple[np.ndarray, float] | None:
         """(pose interpolated in time between the poses of waypoints i, i + 1, their distance in (x, y, L·φ)).
@@ -115,7 +117,8 @@ class Timeline:
             return TimelineSample(self._hold.copy(), np.zeros(6), None, 0, 0.0)
         t = (int(t_ns) - current.start_ns) * 1e-9
         js = current.trajectory.sample(t)
-        return TimelineSample(js.positions[0], js.velocities[0], current, int(js.segment[0]), t)
+        acc = np.zeros(6) if js.accelerations is None else js.accelerations[0]
+        return TimelineSample(js.positions[0], js.velocities[0], current, int(js.segment[0]), t, acc)
 
     def at_rest_after(self, t_ns: int) -> bool:
         """Whether nothing is scheduled after ``t_ns`` and the motion running then has finished."""

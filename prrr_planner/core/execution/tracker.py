@@ -127,7 +127,8 @@ class Tracker:
                                            self._hold_pose if near is None else near[0])
         if not fk.converged:
             raise StateUnknown("the robot's joint state cannot be assembled by forward kinematics")
-        return RobotState(fk.pose, sample.positions, sample.velocities)
+        running = None if sample.segment is None or sample.finished else sample.segment.trajectory
+        return RobotState(fk.pose, sample.positions, sample.velocities, sample.accelerations, running, sample.t)
 
     def send(self, start_ns: int, trajectory: JointTrajectory, forget_before_ns: int) -> None:
         """Record ``trajectory``, sent to take over at ``start_ns``, until it is committed or rolled back.

@@ -342,7 +342,8 @@ def _timed_motion(robot: Robot, poses, positions, k: int, limits: JointLimits, s
 
 
 def _after_stop(stop, times, q, v, a, poses, n_reconf) -> tuple:
-    """The stop's two waypoints, then the timed motion (which begins where the stop ends, at rest)."""
-    D = stop.times[-1]
-    return (np.r_[0.0, times + D], np.vstack([stop.positions[:1], q]), np.vstack([stop.velocities[:1], v]),
-            np.vstack([stop.accelerations[:1], a]), np.vstack([stop.poses[:1], poses]), n_reconf + 1)
+    """The stop's waypoints, then the timed motion (which begins where the stop ends, at rest)."""
+    D, k = stop.times[-1], len(stop.times) - 1
+    return (np.r_[stop.times[:-1], times + D], np.vstack([stop.positions[:-1], q]),
+            np.vstack([stop.velocities[:-1], v]), np.vstack([stop.accelerations[:-1], a]),
+            np.vstack([stop.poses[:-1], poses]), n_reconf + k)

@@ -114,7 +114,7 @@ def _trajectory_points(body, e: str, what: str, head) -> TrajectoryArrays:
     sec = np.concatenate([_strided(body, s + lay[2], m, stride, i4) for s, m, lay in groups])
     nanosec = np.concatenate([_strided(body, s + lay[2] + 4, m, stride, u4) for s, m, lay in groups])
     return TrajectoryArrays(stamp, frame_id, names, sec + nanosec * 1e-9,
-                            np.broadcast_to(np.array(counts, np.int64), (t, 4)), column(0), column(1))
+                            np.broadcast_to(np.array(counts, np.int64), (t, 4)), column(0), column(1), column(2))
 
 
 def decode_trajectory_arrays(data) -> TrajectoryArrays:
@@ -181,7 +181,8 @@ def decode_joint_trajectory(data, joint_names, lower, upper, max_points: int | N
     return trajectory_arrays(_rclpy_trajectory(data), joint_names, lower, upper, max_points)
 
 
-def encode_joint_trajectory(joint_names, times, positions, velocities, frame_id: str, stamp=(0, 0)) -> bytes:
+def encode_joint_trajectory(joint_names, times, positions, velocities, frame_id: str, stamp=(0, 0),
+                            accelerations=None) -> bytes:
     """Serialized trajectory_msgs/JointTrajectory (little-endian CDR), built with numpy.
 
     Parameters
@@ -193,11 +194,12 @@ def encode_joint_trajectory(joint_names, times, positions, velocities, frame_id:
     velocities : array_like, shape (T, K), or None for none.
     frame_id : header frame.
     stamp : builtin_interfaces/Time, (sec, nanosec) or None; (0, 0) = start on receipt.
+    accelerations : array_like, shape (T, K), or None for none (with velocities: the controller runs quintics).
 
     Returns
     -------
     bytes
-        For ``Publisher.publish``; accelerations and effort empty.
+        For ``Publisher.publish``; effort empty.
     """
     names = list(joint_names)
     k = len(names)
@@ -205,12 +207,14 @@ def encode_joint_trajectory(joint_names, times, positions, velocities, frame_id:
     t = len(t_sec)
     pos = np.asarray(positions, dtype=np.float64)
     vel = None if velocities is None else np.asarray(velocities, dtype=np.float64)
-    for label, a in (("positions", pos), ("velocities", vel)):
+    acc = None if accelerations is None else np.asarray(accelerations, dtype=np.float64)
+    for label, a in (("positions", pos), ("velocities", vel), ("accelerations", acc)):
         if a is not None and a.shape != (t, k) and not (t == 0 and a.size == 0):
             raise ValueError(f"{label} must have shape (T, K) = ({t}, {k}); got {a.shape}")
     pos = pos.reshape(t, k)
     vel = None if vel is None else vel.reshape(t, k)
-    counts = (k, 0 if vel is None else k, 0, 0)
+    acc = None if acc is None else acc.reshape(t, k)
+    counts = (k, 0 if vel is None else k, 0 if acc is None else k, 0)
     head = _Blocks()
     head.stamp(*stamp_parts(stamp))
     head.string(frame_id)
@@ -232,6 +236,8 @@ def encode_joint_trajectory(joint_names, times, positions, velocities, frame_id:
         _strided(body, start + lay[1][0], m, stride, "<f8", k)[:] = pos[rows]
         if vel is not None:
             _strided(body, start + lay[1][1], m, stride, "<f8", k)[:] = vel[rows]
+        if acc is not None:
+            _strided(body, start + lay[1][2], m, stride, "<f8", k)[:] = acc[rows]
         _strided(body, start + lay[2], m, stride, "<i4")[:] = t_sec[rows]
         _strided(body, start + lay[2] + 4, m, stride, "<u4")[:] = t_ns[rows]
     return ENCAPSULATION + body.tobytes()
