@@ -5,8 +5,8 @@ namespace ``/floor``: raw Path in, the planner's own first trajectory bytes out,
 names). A lean client (one raw Path publisher and one raw trajectory subscription per target, gc off)
 sends pre-serialized circles, one after another, and times each path -> trajectory round trip; rounds
 alternate between the planner and the floor. The planner's own split (queued, decode + robot state,
-plan, motion, publish, controller's answer) is read from /diagnostics after each round, never during
-the timed trips. ``--idle S`` instead measures the CPU time of each node process over S seconds at rest.
+plan, motion, publish, controller's answer) is read from /diagnostics after the timed trips, never
+during them. ``--idle S`` instead measures the CPU time of each node process over S seconds at rest.
 
     python -m prrr_planner.tools.bench_latency --rounds 4 --trips 50 --redundancy 3 --points 221
     python -m prrr_planner.tools.bench_latency --idle 30
@@ -18,7 +18,6 @@ import argparse
 import gc
 import json
 import os
-import subprocess
 import sys
 import tempfile
 import threading
@@ -28,11 +27,23 @@ from dataclasses import dataclass, field
 from pathlib import Path as FilePath
 
 import numpy as np
+import rclpy
 import yaml
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Path
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from trajectory_msgs.msg import JointTrajectory
 
 from prrr_planner.core.maps.map_file import load_map
 from prrr_planner.core.maps.path_cover import PathCoverer
+from prrr_planner.nodes.cdr import encode_path
+from prrr_planner.nodes.client import start_node, stop
+from prrr_planner.nodes.common import PATHS, TRAJECTORIES
 from prrr_planner.resources import default_map, default_robot_yaml
+from prrr_planner.tools import echo_node
 from prrr_planner.tools.paths import circle
 from prrr_planner.tools.ros_env import loopback_domain
 
@@ -92,17 +103,6 @@ class LeanClient:
     """
 
     def __init__(self, namespaces, name: str = "prrr_latency_client"):
-        import rclpy
-        from diagnostic_msgs.msg import DiagnosticArray
-        from nav_msgs.msg import Path
-        from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
-        from trajectory_msgs.msg import JointTrajectory
-
-        from prrr_planner.nodes.common import PATHS, TRAJECTORIES
-        self._rclpy = rclpy
         self.context = Context()
         rclpy.init(context=self.context)
         self.node = Node(f"{name}_{os.getpid()}", context=self.context)
@@ -168,20 +168,11 @@ class LeanClient:
         self.executor.shutdown()
         self._diag_node.destroy_node()
         self.node.destroy_node()
-        self._rclpy.try_shutdown(context=self.context)
+        rclpy.try_shutdown(context=self.context)
         self._spin.join(timeout=2.0)
 
 
 # -- the processes --------------------------------------------------------------------------------
-def start_echo(domain: int, log, answer: FilePath | None = None, namespace: str = FLOOR) -> subprocess.Popen:
-    """``tools/echo_node`` as a process in ``namespace``, answering with the bytes of ``answer`` if given."""
-    from prrr_planner.nodes.client import ros_environment
-    cmd = [sys.executable, "-m", "prrr_planner.tools.echo_node"]
-    cmd += ["--bytes", str(answer)] if answer else []
-    cmd += ["--ros-args", "-r", f"__ns:={namespace}"]
-    return subprocess.Popen(cmd, env=ros_environment(domain), stdout=log, stderr=subprocess.STDOUT)
-
-
 def wait_ready(procs: dict, logs: dict, timeout: float) -> None:
     """Until every process logged its 'ready:' line; RuntimeError (with the log's tail) if one exits first."""
     deadline = time.monotonic() + timeout
@@ -199,7 +190,6 @@ def wait_ready(procs: dict, logs: dict, timeout: float) -> None:
 @contextmanager
 def node_processes(domain: int, log_dir: FilePath, planner_args: list[str], controller_args: list[str]):
     """The planner and the controller as processes, once both are ready; yields (procs, logs); stops them."""
-    from prrr_planner.nodes.client import start_node, stop
     with ExitStack() as stack:
         procs, logs = {}, {name: log_dir / f"{name}.log" for name in ("planner", "controller")}
         try:
@@ -212,6 +202,15 @@ def node_processes(domain: int, log_dir: FilePath, planner_args: list[str], cont
         finally:
             for proc in procs.values():
                 stop(proc)
+
+
+def floor_process(stack: ExitStack, domain: int, log_dir: FilePath, answer: FilePath | None = None):
+    """The echo node in /floor, stopped when ``stack`` closes, once it is ready."""
+    log = log_dir / "echo.log"
+    proc = echo_node.start(domain, stack.enter_context(open(log, "w")), answer, FLOOR)
+    stack.callback(stop, proc)
+    wait_ready({"echo": proc}, {"echo": log}, 30.0)
+    return proc
 
 
 def robot_args(redundancy: int, log_dir: FilePath) -> list[str]:
@@ -301,7 +300,6 @@ def bench(args) -> int:
     n = args.rounds * args.trips
     circles = feasible_circles(n + args.warmup, args.radius, args.points, args.redundancy,
                                np.random.default_rng(args.seed))
-    from prrr_planner.nodes.cdr import encode_path
     paths = [encode_path(c, "prrr_base", (i + 1, 0)) for i, c in enumerate(circles)]
     planner_args = robot_args(args.redundancy, log_dir) + [a for p in args.param for a in ("-p", p)]
     gc.disable()                               # no collection pause inside a timed trip (the client's side)
@@ -316,10 +314,7 @@ def bench(args) -> int:
             if args.floor:                     # the floor answers with the planner's own bytes
                 answer = log_dir / "trajectory.cdr"
                 answer.write_bytes(client.targets[PLANNER].last)
-                log = stack.enter_context(open(log_dir / "echo.log", "w"))
-                echo = start_echo(domain, log, answer)
-                stack.callback(_stop_echo, echo)
-                wait_ready({"echo": echo}, {"echo": log_dir / "echo.log"}, 30.0)
+                floor_process(stack, domain, log_dir, answer)
                 if not client.wait_matched(FLOOR, 30.0):
                     raise RuntimeError("the echo node's topics did not match")
                 warm(client, FLOOR, paths[:args.warmup], 30.0)
@@ -339,11 +334,6 @@ def bench(args) -> int:
     if args.json:
         FilePath(args.json).write_text(json.dumps(figures))
     return 0 if len(figures["latency_ms"]["/"]) else 1
-
-
-def _stop_echo(proc: subprocess.Popen) -> None:
-    from prrr_planner.nodes.client import stop
-    stop(proc)
 
 
 # -- idle cost ------------------------------------------------------------------------------------
@@ -367,10 +357,7 @@ def idle(args) -> int:
                             robot_args(args.redundancy, log_dir)) as (procs, _), ExitStack() as stack:
             procs = dict(procs)
             if args.floor:
-                echo = start_echo(domain, stack.enter_context(open(log_dir / "echo.log", "w")))
-                stack.callback(_stop_echo, echo)
-                wait_ready({"echo": echo}, {"echo": log_dir / "echo.log"}, 30.0)
-                procs["echo (floor)"] = echo
+                procs["echo (floor)"] = floor_process(stack, domain, log_dir)
             time.sleep(2.0)                    # discovery's start-up traffic stays out of the window
             before = {name: cpu_seconds(p.pid) for name, p in procs.items()}
             t0 = time.monotonic()

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import gc
+import subprocess
 import sys
 from pathlib import Path as FilePath
 
@@ -51,6 +52,14 @@ class EchoNode(Node):
     def _on_path(self, data: bytes) -> None:
         self.pub.publish(self.answer)
         self.received += 1
+
+
+def start(domain_id: int, log, answer: FilePath | None = None, namespace: str = "/floor") -> subprocess.Popen:
+    """This node as a process in ``namespace`` (output to the file ``log``), answering with ``answer``'s bytes."""
+    from prrr_planner.nodes.client import ros_environment
+    cmd = [sys.executable, "-m", "prrr_planner.tools.echo_node", *(["--bytes", str(answer)] if answer else []),
+           "--ros-args", "-r", f"__ns:={namespace}"]
+    return subprocess.Popen(cmd, env=ros_environment(domain_id), stdout=log, stderr=subprocess.STDOUT)
 
 
 def parse(argv: list[str]) -> argparse.Namespace:

@@ -1,0 +1,66 @@
+"""bench_latency's lean client against the floor echo node, over real DDS (loopback, own domain id).
+
+Only that the round trips complete and what comes back is the echo's bytes; timing is the benchmark's.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import pytest
+
+pytestmark = pytest.mark.ros
+
+rclpy = pytest.importorskip("rclpy", reason="ROS 2 Jazzy (rclpy) is not installed")
+
+from prrr_planner.nodes.cdr import decode_trajectory_arrays, encode_path  # noqa: E402
+from prrr_planner.tools import echo_node  # noqa: E402
+from prrr_planner.tools.bench_latency import LeanClient, wait_ready  # noqa: E402
+from prrr_planner.tools.paths import circle  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def domain_id():
+    value = os.environ.get("ROS_DOMAIN_ID") or str(int(time.time() * 1000) % 90 + 5)
+    os.environ["ROS_DOMAIN_ID"] = value
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    return int(value)
+
+
+def echo(domain_id, tmp_path, namespace, answer=None):
+    log = tmp_path / f"{namespace.strip('/')}.log"
+    with open(log, "w") as handle:
+        proc = echo_node.start(domain_id, handle, answer, namespace)
+    wait_ready({"echo": proc}, {"echo": log}, 30.0)
+    return proc, log
+
+
+def stopped(proc, sig) -> int:
+    proc.send_signal(sig)
+    return proc.wait(10.0)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_lean_client_round_trips_through_the_echo_node(domain_id, tmp_path, sig):
+    ns = f"/echo_test_{os.getpid()}_{int(sig)}"
+    answer = tmp_path / "answer.cdr"
+    answer.write_bytes(echo_node.fixed_trajectory(7))
+    proc, log = echo(domain_id, tmp_path, ns, answer)
+    client = None
+    try:
+        client = LeanClient([ns], name="test_lean_client")
+        assert client.wait_matched(ns, 30.0), log.read_text()
+        paths = [encode_path(circle((0.6, 0.5), 0.1, 20), "prrr_base", (i + 1, 0)) for i in range(5)]
+        trips = [client.trip(ns, data, 10.0) for data in paths]
+        assert all(t is not None and t.latency_ms > 0 for t in trips), trips
+        assert len(client.targets[ns].arrivals) == 5
+        assert client.targets[ns].last == answer.read_bytes()
+        assert len(decode_trajectory_arrays(client.targets[ns].last).times) == 7
+    finally:
+        if client is not None:
+            client.close()
+        rc = stopped(proc, sig)
+    assert rc == 0, log.read_text()
+    assert "Traceback" not in log.read_text()
