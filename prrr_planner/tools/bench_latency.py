@@ -22,6 +22,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections import Counter
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path as FilePath
@@ -280,6 +281,8 @@ def report(res: dict, outcomes: list[dict], args) -> dict:
     table, names = split_table(outcomes)
     ok = len(table)
     print(f"inside the planner ({ok} ok outcomes of {len(outcomes)}; medians, p95 in brackets):")
+    for reason, count in Counter(o.get("reason", "")[:100] for o in outcomes if o.get("status") != "ok").items():
+        print(f"  not ok {count}x: {reason}")
     if ok:
         med, p95 = np.median(table, axis=0), np.percentile(table, 95, axis=0)
         print("  " + ", ".join(f"{n} {m:.2f} [{p:.2f}]" for n, m, p in zip(names, med, p95)))
