@@ -1,10 +1,10 @@
 """bench_latency: path published -> trajectory received over DDS, the planner against its floor, in one run.
 
 Starts the planner and the controller as processes (and, for the floor, ``tools/echo_node`` in the
-namespace ``/floor``: raw Path in, the planner's own first trajectory bytes out, same relative topic
-names). A lean client (one raw Path publisher and one raw trajectory subscription per target, gc off)
-sends pre-serialized circles, one after another, and times each path -> trajectory round trip; rounds
-alternate between the planner and the floor. The planner's own split (queued, decode + robot state,
+namespace ``/floor``: raw Path in, the bytes of a trajectory the planner sent in the warm-up out, the
+same relative topic names). A lean client (one raw Path publisher and one raw trajectory subscription
+per target, gc off) sends pre-serialized circles, one after another, and times each path -> trajectory
+round trip; rounds alternate between the planner and the floor. The planner's own split (queued, decode + robot state,
 plan, motion, publish, controller's answer) is read from /diagnostics after the timed trips, never
 during them. ``--idle S`` instead measures the CPU time of each node process over S seconds at rest.
 
