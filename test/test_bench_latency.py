@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
 import time
 
 import pytest
@@ -37,9 +38,15 @@ def echo(domain_id, tmp_path, namespace, answer=None):
     return proc, log
 
 
-def stopped(proc, sig) -> int:
+def stopped(proc, sig) -> int | None:
+    """The exit code after ``sig``; None (and the process killed) if it is still running after 10 s."""
     proc.send_signal(sig)
-    return proc.wait(10.0)
+    try:
+        return proc.wait(10.0)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+        return None
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])

@@ -13,20 +13,24 @@ from __future__ import annotations
 
 import argparse
 import gc
+import signal
 import subprocess
 import sys
+import threading
 from pathlib import Path as FilePath
 
 import numpy as np
 import rclpy
 from nav_msgs.msg import Path
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from trajectory_msgs.msg import JointTrajectory
 
 from prrr_planner.nodes.cdr import encode_joint_trajectory
 from prrr_planner.nodes.common import PATHS, TRAJECTORIES
 
+STOP_POLL_S = 0.1         # longest wait between checks for a stop signal [s]
 JOINTS = ("prismatic_1", "prismatic_2", "prismatic_3", "revolute_1", "revolute_2", "revolute_3")
 
 
@@ -76,14 +80,23 @@ def main(argv: list[str] | None = None) -> int:
     ros_at = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
     args = parse(argv[1:ros_at])
     answer = args.bytes.read_bytes() if args.bytes else fixed_trajectory(args.points)
-    rclpy.init(args=[argv[0], *argv[ros_at:]])
+    # Our own handlers and a bounded wait, not rclpy's: with rclpy's, a SIGTERM now and then left the
+    # process blocked in rcl_wait for good; a Python handler runs as soon as the wait returns.
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    rclpy.init(args=[argv[0], *argv[ros_at:]], signal_handler_options=SignalHandlerOptions.NO)
     node = EchoNode(answer)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
     gc.freeze()                       # start-up objects never reach a collection: no pause in the answers
     try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=STOP_POLL_S)
+    except ExternalShutdownException:
         pass
     finally:
+        executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
