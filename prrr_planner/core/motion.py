@@ -20,6 +20,7 @@ from .execution.reconfiguration import Reconfiguration
 from .execution.settings import MotionSettings
 from .execution.state import RobotState  # also offered here: `from prrr_planner.core.motion import RobotState`
 from .execution.trajectory import JointTrajectory, build_trajectory
+from .kinematics.angles import wrap_angle
 
 END_TOLERANCE = 1e-6          # m and rad: the executed end pose against the path's last pose
 
@@ -49,7 +50,7 @@ class Motion:
 def _end_error(end_pose: np.ndarray, goal: np.ndarray) -> tuple[float, float]:
     """(position error [m], orientation error [rad]) of an end pose against the goal pose."""
     return (float(np.hypot(*(end_pose[:2] - goal[:2]))),
-            float(abs(np.angle(np.exp(1j * (end_pose[2] - goal[2]))))))
+            float(abs(wrap_angle(end_pose[2] - goal[2]))))
 
 
 def plan_motion(planner, poses, start: RobotState, motion: MotionSettings | None = None) -> Motion:

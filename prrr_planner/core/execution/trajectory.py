@@ -17,6 +17,7 @@ from functools import cached_property
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline, make_interp_spline
 
+from ..kinematics.angles import wrap_angle
 from ..kinematics.limits import JointLimits
 from ..kinematics.robot import Robot
 from .reconfiguration import Reconfiguration, search
@@ -162,7 +163,7 @@ class TrajectoryResult:
 
 def _unwrap_from(theta: np.ndarray, start: np.ndarray) -> np.ndarray:
     """θ (T, 3) made continuous along the rows, with its first row the closest to ``start``."""
-    first = start + np.angle(np.exp(1j * (theta[0] - start)))
+    first = start + wrap_angle(theta[0] - start)
     return np.unwrap(np.vstack([first, theta]), axis=0)[1:]
 
 

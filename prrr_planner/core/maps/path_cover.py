@@ -28,6 +28,7 @@ import scipy.sparse as sp
 from scipy import ndimage
 
 from .. import jit
+from ..kinematics.angles import wrap_angle
 from .cover import greedy_cover
 from .orientation_map import OrientationMap
 from .path_cover_compiled import cover_kernel
@@ -183,7 +184,7 @@ class PathCoverer:
     def wrap(self, phi: np.ndarray) -> np.ndarray:
         """φ moved by whole turns into (centre - π, centre + π] of the map's slices, rad."""
         phi = np.asarray(phi, dtype=np.float64)
-        return self._center + np.angle(np.exp(1j * (phi - self._center)))
+        return self._center + wrap_angle(phi - self._center)
 
     def nearest(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Nearest grid point of each pose: flat index, its pose (M, 3), and whether it is in the domain.
@@ -240,7 +241,7 @@ class PathCoverer:
         M = len(X)
         flat, grid, ok = self.nearest(X)
         if self.grid.phi_step == 0:           # a 2-D map: discs only for points turned at most the tolerance
-            ok &= np.abs(np.angle(np.exp(1j * (X[:, 2] - self.grid.phi[0])))) <= self.phi_tolerance
+            ok &= np.abs(wrap_angle(X[:, 2] - self.grid.phi[0])) <= self.phi_tolerance
         eligible = np.flatnonzero(ok)
         covered_by = np.full(M, -1, dtype=np.int64)
         chosen = np.zeros((0, 3))
