@@ -12,9 +12,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..jit import jit
-from .timing import END_POINTS, MAX_ROUNDS, SLOW_DOWN, SWEEP_MARGIN, UNBOUNDED, WIDTH, Timing
 from .timing_jerk import JERK_SHARE
 from .timing_jerk_compiled import jerk_smoothed, jerk_speed_caps, rest_caps, third_derivatives
+from .timing_result import END_POINTS, MAX_ROUNDS, SLOW_DOWN, SWEEP_MARGIN, UNBOUNDED, WIDTH, Timing
 
 
 @jit(inline=True)
