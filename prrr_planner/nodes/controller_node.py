@@ -15,8 +15,9 @@ joint_states (sensor_msgs/JointState, out): all six joints at ``rate_hz``, stamp
 Trajectories are validated off the executor thread, in arrival order, so ``joint_states`` never
 stalls: names, sizes, finite values, times, limits (here), then the take-over rule and the continuous
 motion as it will be executed (``core/execution/simulated_robot.py``, which also holds the execution
-step). A valid one takes over at its stamp, as joint_trajectory_controller does: the motion running
-until then goes on. If execution ever fails the robot holds its last assembled state, and the next
+step). A valid one takes over at its stamp and the motion running until then goes on (the keep-until-stamp
+rule of ROS 1 and of Rolling's ``allow_trajectory_replacement``; Jazzy's joint_trajectory_controller
+replaces at receipt instead, see README "Next to a real robot"). If execution ever fails the robot holds its last assembled state, and the next
 valid trajectory is accepted from there.
 """
 

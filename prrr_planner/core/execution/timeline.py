@@ -1,8 +1,10 @@
-"""What a joint_trajectory_controller executes over time: trajectories that take over at absolute times.
+"""What the simulated controller executes over time: trajectories that take over at absolute times.
 
 A trajectory stamped with a start time replaces, from that time on, whatever was running or
-scheduled (joint_trajectory_controller's rule); before it, the earlier motion goes on; after a
-trajectory's last waypoint the robot holds it. The controller executes a :class:`Timeline`; the
+scheduled; before it, the earlier motion goes on (the keep-until-stamp rule of ROS 1 and of Rolling's
+``allow_trajectory_replacement``; Jazzy's joint_trajectory_controller instead replaces at receipt and
+bridges to point 0, see :mod:`~prrr_planner.core.execution.jtc`); after a trajectory's last waypoint the
+robot holds it. The controller executes a :class:`Timeline`; the
 planner keeps a copy of the same timeline (the trajectories it sent) to know the state the robot will
 have when its next trajectory takes over. Both sample it with the same code, so they agree exactly.
 Times are integer nanoseconds (ROS time), so that differences of absolute times lose no precision.
