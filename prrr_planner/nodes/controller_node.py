@@ -17,8 +17,8 @@ stalls: names, sizes, finite values, times, limits (here), then the take-over ru
 motion as it will be executed (``core/execution/simulated_robot.py``, which also holds the execution
 step). A valid one takes over at its stamp and the motion running until then goes on (the keep-until-stamp
 rule of ROS 1 and of Rolling's ``allow_trajectory_replacement``; Jazzy's joint_trajectory_controller
-replaces at receipt instead, see README "Next to a real robot"). If execution ever fails the robot holds its last assembled state, and the next
-valid trajectory is accepted from there.
+replaces at receipt instead, see README "Next to a real robot"). If execution ever fails the robot holds
+its last assembled state, and the next valid trajectory is accepted from there.
 """
 
 from __future__ import annotations
