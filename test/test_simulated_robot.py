@@ -152,3 +152,14 @@ def test_a_failure_during_execution_holds_the_last_assembled_state_and_accepts_f
     times, joints, _ = straight()
     sim.accept(0, times, joints, None, Clock(T0 + NS))
     assert sim.step(T0 + NS + NS // 10) is Step.MOVING and sim.snapshot().state == "executing"
+
+
+def test_a_quintic_trajectory_beyond_the_drives_limits_is_refused():
+    """The simulated drives refuse a motion their limits do not allow (they do not saturate it)."""
+    sim = SimulatedRobot(ROBOT)
+    times, joints, _ = straight(dx=0.01, n=6, duration=0.5)
+    vel, acc = np.zeros_like(joints), np.zeros_like(joints)
+    with pytest.raises(Refused, match="beyond the drives' limits: revolute_"):
+        sim.accept(0, times * 0.01, joints, vel, Clock(), accelerations=acc)     # 5 ms for 1 cm: far too fast
+    ok = sim.accept(0, times * 4.0, joints, vel, Clock(), accelerations=acc)     # 2 s: within every limit
+    assert ok.trajectory.accelerations is not None

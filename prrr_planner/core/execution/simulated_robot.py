@@ -28,6 +28,7 @@ from enum import Enum
 import numpy as np
 
 from ..kinematics.robot import Robot
+from .limit_check import limits_exceeded
 from .motion_check import BRANCH_TOLERANCE, check_motion, pose_distance_to_segment
 from .state import RobotState
 from .timeline import Timeline, TimelineSample
@@ -176,13 +177,29 @@ class SimulatedRobot:
                 vel = np.vstack([take_over.velocities, vel])
             if acc is not None:
                 acc = np.vstack([take_over.accelerations, acc])
-        check = check_motion(self.robot, JointTrajectory(times, pos, vel, accelerations=acc), start_pose=take_over.pose,
-                             min_dexterity=0.0)
+        check = check_motion(self.robot, JointTrajectory(times, pos, vel, accelerations=acc),
+                             start_pose=take_over.pose, min_dexterity=0.0)
         if not check.ok:
             raise Refused(check.reason)
+        beyond = self._beyond_limits(times, pos, vel, acc)
+        if beyond:
+            raise Refused(beyond)
         trajectory = JointTrajectory(times, pos, vel, check.poses, 0, check.min_dexterity, acc)
         trajectory.sample(0.0)                 # build its spline here, not in the first step of the execution
         return trajectory
+
+    def _beyond_limits(self, times, pos, vel, acc) -> str:
+        """Why a quintic trajectory exceeds the drives' velocity/acceleration/jerk limits ('' if it does not).
+
+        The simulated drives refuse such a trajectory rather than saturate it (a saturating joint limiter
+        would leave the robot off the checked motion). Trajectories without accelerations (cubic, linear)
+        are not bounded here: their peaks are not what the planner sends.
+        """
+        limits = self.robot.config.motion_limits
+        if limits is None or acc is None:
+            return ""
+        beyond = limits_exceeded(JointTrajectory(times, pos, vel, accelerations=acc), limits)
+        return f"beyond the drives' limits: {beyond}" if beyond else ""
 
     def _pose_at(self, sample: TimelineSample) -> np.ndarray:
         """Platform pose of a timeline sample, by FK from its segment's waypoint poses."""
