@@ -89,7 +89,7 @@ def motion_for_plan(planner, plan, start: RobotState, motion: MotionSettings | N
                          compiled=compiled)
     if not check.ok:
         return Motion(plan, None, check, False, f"the motion between waypoints is not safe: {check.reason}", reconf)
-    beyond = limits_exceeded(traj, limits)
+    beyond = limits_exceeded(traj, limits, compiled)
     if beyond:
         return Motion(plan, None, check, False, f"the motion exceeds a joint limit: {beyond}", reconf)
     goal = plan.trajectory_points[-1]

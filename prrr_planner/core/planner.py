@@ -188,7 +188,7 @@ class RedundancyPlanner:
         """
         if not jit.available():
             return 0.0
-        from .execution import motion_check, reconfiguration
+        from .execution import motion_check, reconfiguration, timing
         from .maps import cover, path_cover
         t0 = time.perf_counter()
         spso_compiled.warm_up()
@@ -196,6 +196,7 @@ class RedundancyPlanner:
         cover.warm_up()
         path_cover.warm_up()
         motion_check.warm_up()
+        timing.warm_up()
         return time.perf_counter() - t0
 
     def with_settings(self, **changes) -> RedundancyPlanner:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import jit
 from ..kinematics.limits import JointLimits
 from .timing import segment_peaks
 
@@ -17,7 +18,17 @@ RELATIVE_TOLERANCE = 1e-9
 _UNITS = {"velocity": ("m/s", "rad/s"), "acceleration": ("m/s^2", "rad/s^2"), "jerk": ("m/s^3", "rad/s^3")}
 
 
-def limit_ratios(trajectory, limits: JointLimits) -> np.ndarray:
+def _peaks(times, q, vel, acc, compiled: bool | None) -> np.ndarray:
+    """Exact peaks (3, N-1, 6): the compiled twin when numba is available, else the numpy reference."""
+    if jit.use_compiled(compiled):
+        from . import timing_compiled
+        c = np.ascontiguousarray
+        return timing_compiled.segment_peaks(c(times, dtype=np.float64), c(q, dtype=np.float64),
+                                             c(vel, dtype=np.float64), c(acc, dtype=np.float64))
+    return segment_peaks(times, q, vel, acc)
+
+
+def limit_ratios(trajectory, limits: JointLimits, compiled: bool | None = None) -> np.ndarray:
     """Largest |v| / v_max, |a| / a_max, |jerk| / j_max of each joint over the whole motion, (3, 6).
 
     0 where a joint has no such limit. Straight-line or cubic trajectories (no accelerations) are
@@ -26,16 +37,16 @@ def limit_ratios(trajectory, limits: JointLimits) -> np.ndarray:
     times, q = trajectory.times, trajectory.positions
     if len(times) < 2:
         return np.zeros((3, 6))
-    peaks = segment_peaks(times, q, trajectory.velocities, trajectory.accelerations).max(axis=1)
+    peaks = _peaks(times, q, trajectory.velocities, trajectory.accelerations, compiled).max(axis=1)
     tops = np.vstack([limits.max_velocity, limits.max_acceleration, limits.max_jerk])
     return np.where(np.isfinite(tops), peaks / tops, 0.0)
 
 
-def limits_exceeded(trajectory, limits: JointLimits) -> str:
+def limits_exceeded(trajectory, limits: JointLimits, compiled: bool | None = None) -> str:
     """'' if the motion stays within every limit, else which joint exceeds which limit by how much."""
     if trajectory.velocities is None or trajectory.accelerations is None:
         return "the trajectory has no accelerations (the limits are checked on the quintic motion)"
-    ratios = limit_ratios(trajectory, limits)
+    ratios = limit_ratios(trajectory, limits, compiled)
     kind, joint = np.unravel_index(int(np.argmax(ratios)), ratios.shape)
     if ratios[kind, joint] <= 1.0 + RELATIVE_TOLERANCE:
         return ""

@@ -115,13 +115,12 @@ def stop_along(robot: Robot, start, limits: JointLimits) -> Stop | None:
             return None
     times, q, v, a = _along(traj, t0, D)
     q[0], v[0], a[0] = start.joints, start.velocities, start.accelerations   # the state itself, exactly
-    poses = np.full((len(times), 3), np.nan)
+    # Poses by FK, each from the start pose: the stop moves the platform millimetres, on one assembly.
+    fk = robot.forward_kinematics_batch(q[:, 3:], q[:, :3], np.broadcast_to(start.pose, (len(q), 3)))
+    if not fk.converged.all():
+        return None
+    poses = fk.poses.copy()
     poses[0] = start.pose
-    for i in range(1, len(times)):
-        fk = robot.forward_kinematics(q[i, 3:], q[i, :3], poses[i - 1])
-        if not fk.converged:
-            return None
-        poses[i] = fk.pose
     return Stop(times, q, v, a, poses, True, f"stop along the running motion in {D * 1e3:.0f} ms")
 
 

@@ -396,3 +396,15 @@ def time_optimal(q, limits: JointLimits, *, s=None, max_path_speed=None, compile
     s, q, source = refined_ends(s, q, spline_derivatives(s, q)[1])
     speed = np.r_[np.repeat(speed[0], END_POINTS), speed, np.repeat(speed[-1], END_POINTS)]
     return dataclasses.replace(_time_optimal_numpy(q, s, speed, vmax, amax, jmax), positions=q, source=source)
+
+
+def warm_up() -> None:
+    """Compile (first start) or load from the cache the timing kernels, with inputs of the real types."""
+    from ..kinematics.limits import JOINT_NAMES, parse_joint_limits
+    from . import timing_compiled
+    entry = {"max_velocity": 1.0, "max_acceleration": 1.0, "max_jerk": 10.0}
+    limits = parse_joint_limits(dict.fromkeys(JOINT_NAMES, entry))
+    q = np.outer(np.linspace(0.0, 0.05, 5), np.ones(6))
+    for path in (q, q[:2]):
+        timing = time_optimal(path, limits, compiled=True)
+        timing_compiled.segment_peaks(timing.times, timing.positions, timing.velocities, timing.accelerations)

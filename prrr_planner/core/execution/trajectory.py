@@ -219,16 +219,19 @@ def timed_pieces(q: np.ndarray, c: np.ndarray, limits: JointLimits, cartesian_sp
 def waypoint_poses(robot: Robot, positions: np.ndarray, source: np.ndarray, poses: np.ndarray) -> np.ndarray:
     """Platform poses (M, 3) of timed waypoints: the known pose where ``source`` >= 0, else by FK.
 
-    An inserted waypoint lies on the joint spline between two known ones; Newton from the previous
-    waypoint's pose finds its pose on the same assembly. NaN where that does not converge.
+    An inserted waypoint lies on the joint spline between two known ones; Newton from the pose of the
+    known waypoint before it (one batch for all) finds its pose on the same assembly. NaN where that
+    does not converge.
     """
     out = np.full((len(positions), 3), np.nan)
     known = source >= 0
     out[known] = poses[source[known]]
-    for i in np.flatnonzero(~known):
-        fk = robot.forward_kinematics(positions[i, 3:], positions[i, :3], out[i - 1] if i else poses[0])
-        if fk.converged:
-            out[i] = fk.pose
+    missing = np.flatnonzero(~known)
+    if len(missing):
+        before = np.maximum.accumulate(np.where(known, np.arange(len(known)), 0))[missing]
+        guess = np.where(known[before][:, None], out[before], poses[0])
+        fk = robot.forward_kinematics_batch(positions[missing, 3:], positions[missing, :3], guess)
+        out[missing] = np.where(fk.converged[:, None], fk.poses, np.nan)
     return out
 
 
