@@ -1,16 +1,23 @@
-"""Time-optimal timing (issue 16) on planned joint paths: limits at 1 kHz, duration against toppra, speed.
+"""Time-optimal timing (issue 16) on planned joint paths and on the planner's motions: limits at 1 kHz, speed.
 
-For r = 3, random 221-point circles (radius 0.175 m) and the demo paths, each is planned with
-``RedundancyPlanner.from_files`` and its joint path (λ fixed, θ along the trajectory points) timed
-by ``core/execution/timing.time_optimal`` under the example joint limits, without a Cartesian
-speed maximum (the joints' box limits alone, the problem toppra solves). Prints per path family
-the largest |v| / v_max and |a| / a_max of the quintics sampled at 1 kHz (and |jerk| / j_max with
-``--jerk``; ``--max-jerk`` sets other jerk limits), the duration over toppra's (velocity and
-acceleration limits only, so with jerk limits the ratio is the price of the jerk bound; same
-spline, 4x grid points), the slow-down rounds and the timing wall time p50 / p95, compiled and
-numpy.
+Timing mode (default): for r = 3, random 221-point circles (radius 0.175 m) and the demo paths, each is
+planned with ``RedundancyPlanner.from_files`` and its joint path (λ fixed, θ along the trajectory points)
+timed by ``core/execution/timing.time_optimal`` under the joint limits of the shipped robot.yaml
+(``joint_limits``), without a Cartesian speed maximum (the joints' box limits alone, the problem toppra
+solves). Jerk limits apply only with ``--jerk`` (``--max-jerk`` sets others). Prints per path family the
+largest |v| / v_max and |a| / a_max of the quintics sampled at 1 kHz (and |jerk| / j_max), the duration
+over toppra's (velocity and acceleration limits only, so with jerk limits the ratio is the price of the
+jerk bound; same spline, 4x grid points), the slow-down rounds and the timing wall time p50 / p95,
+compiled and numpy.
+
+Motions mode (``--motions``): the full motions the planner builds, ``planner.plan_motion(path,
+RobotState.at_rest(robot))`` for the same circles and the demo paths (robot.yaml's limits, jerk
+included, default MotionSettings), each ``motion.trajectory.sample(t)`` at 1 kHz against the limits:
+max |v| / v_max and |a| / a_max over all motions, and the motions refused with their reasons.
 
     OMP_NUM_THREADS=1 python -m prrr_planner.tools.bench_timing --cases 50
+    OMP_NUM_THREADS=1 python -m prrr_planner.tools.bench_timing --cases 50 --jerk
+    OMP_NUM_THREADS=1 python -m prrr_planner.tools.bench_timing --cases 50 --motions
 """
 
 from __future__ import annotations
@@ -21,35 +28,31 @@ import time
 import numpy as np
 
 from prrr_planner.core.execution import timing as tm
-from prrr_planner.core.kinematics.limits import parse_joint_limits
+from prrr_planner.core.kinematics.limits import JointLimits, parse_joint_limits
 from prrr_planner.core.planner import RedundancyPlanner
 from prrr_planner.resources import default_map, default_robot_yaml
 from prrr_planner.tools.bench_plan import feasible_circles
 from prrr_planner.tools.paths import circle, figure_eight
 
-EXAMPLE_LIMITS = {
-    "prismatic": {"has_velocity_limits": True, "max_velocity": 0.25, "has_acceleration_limits": True,
-                  "max_acceleration": 1.0, "has_jerk_limits": True, "max_jerk": 10.0},
-    "revolute": {"has_velocity_limits": True, "max_velocity": 2.0, "has_acceleration_limits": True,
-                 "max_acceleration": 10.0, "has_jerk_limits": True, "max_jerk": 200.0},
-}
 
+def bench_limits(shipped: JointLimits, jerk: bool, max_jerk: tuple[float, float] | None = None) -> JointLimits:
+    """robot.yaml's limits; without ``jerk`` no jerk limits.
 
-def example_limits(names, jerk: bool, max_jerk: tuple[float, float] | None = None):
-    """The example limits; ``max_jerk`` (revolute rad/s³, prismatic m/s³) replaces the example jerks."""
-    data = {}
-    for name in names:
-        prismatic = name.startswith("prismatic")
-        entry = dict(EXAMPLE_LIMITS["prismatic" if prismatic else "revolute"])
+    ``max_jerk`` (revolute rad/s³, prismatic m/s³) replaces the shipped jerks.
+    """
+    data = shipped.to_mapping()
+    for name, entry in data.items():
         if not jerk:
+            entry.pop("max_jerk", None)
             entry["has_jerk_limits"] = False
         elif max_jerk is not None:
-            entry["max_jerk"] = float(max_jerk[1] if prismatic else max_jerk[0])
-        data[name] = entry
-    return parse_joint_limits(data, names)
+            entry["has_jerk_limits"] = True
+            entry["max_jerk"] = float(max_jerk[1] if name.startswith("prismatic") else max_jerk[0])
+    return parse_joint_limits(data, shipped.joint_names)
 
 
 def demo_paths() -> dict[str, np.ndarray]:
+    """The three paths ``prrr_planner.tools.demo`` sends (built there inside its ROS loop)."""
     turning = circle((0.6, 0.45), 0.1, 200)
     turning[:, 2] = 0.4 * np.sin(np.linspace(0.0, 2.0 * np.pi, len(turning)))
     return {"demo circle r 0.15": circle((0.6, 0.45), 0.15, 200),
@@ -111,24 +114,10 @@ def report(name: str, rows: list[dict]) -> None:
           f"numpy p50 {numpy_p50}")
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="bench_timing", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--cases", type=int, default=50)
-    ap.add_argument("--seed", type=int, default=16)
-    ap.add_argument("--repeats", type=int, default=20, help="compiled timings per path")
-    ap.add_argument("--numpy-repeats", type=int, default=1, help="numpy reference timings per path (0: none)")
-    ap.add_argument("--jerk", action="store_true", help="apply the example jerk limits too")
-    ap.add_argument("--max-jerk", type=float, nargs=2, metavar=("REVOLUTE", "PRISMATIC"),
-                    help="with --jerk: these jerk limits (rad/s^3, m/s^3) instead of the example's")
-    args = ap.parse_args(argv)
-    planner = RedundancyPlanner.from_files(default_robot_yaml(), default_map(3))
-    names = planner.robot.config.joint_names
-    lim = example_limits(names, args.jerk, args.max_jerk)
-    print(lim.describe())
+def bench_timing(planner: RedundancyPlanner, families: dict, lim: JointLimits, args) -> None:
+    """The timing alone on each plan's joint path, against the limits and toppra."""
+    top = np.stack([lim.max_velocity, lim.max_acceleration, lim.max_jerk])
     tm.time_optimal(np.linspace(np.zeros(6), np.ones(6), 5), lim)          # compile (or load the cache)
-    families = {"random circles r 0.175": feasible_circles(planner, args.cases, np.random.default_rng(args.seed))}
-    families.update({k: [v] for k, v in demo_paths().items()})
     for name, paths in families.items():
         rows = []
         for path in paths:
@@ -138,7 +127,6 @@ def main(argv=None) -> int:
                 continue
             q = joint_path(plan)
             timing = tm.time_optimal(q, lim)
-            top = np.stack([lim.max_velocity, lim.max_acceleration, lim.max_jerk])
             rows.append({"share": (sample_peaks(timing) / top).max(axis=1),
                          "ratio": timing.duration / toppra_duration(q, tm.path_parameter(q), lim),
                          "rounds": timing.rounds,
@@ -146,6 +134,72 @@ def main(argv=None) -> int:
                          "numpy": wall_ms(q, lim, False, args.numpy_repeats)})
         if rows:
             report(name, rows)
+
+
+def sampled_shares(trajectory, lim: JointLimits, rate: float = 1000.0) -> np.ndarray:
+    """(2, 6) largest |v| / v_max and |a| / a_max of ``trajectory.sample`` at ``rate`` (Hz), end included."""
+    t = np.r_[np.arange(0.0, trajectory.duration, 1.0 / rate), trajectory.duration]
+    s = trajectory.sample(t)
+    return np.stack([np.abs(s.velocities).max(0) / lim.max_velocity,
+                     np.abs(s.accelerations).max(0) / lim.max_acceleration])
+
+
+def bench_motions(planner: RedundancyPlanner, families: dict) -> None:
+    """The planner's full motions from rest at home (reconfiguration + path), sampled at 1 kHz."""
+    from collections import Counter
+
+    from prrr_planner.core.motion import RobotState
+
+    robot = planner.robot
+    lim = robot.config.motion_limits
+    start = RobotState.at_rest(robot)
+    worst, total, refused = np.zeros((2, 6)), 0, Counter()
+    for name, paths in families.items():
+        fam, durations = np.zeros((2, 6)), []
+        for path in paths:
+            motion = planner.plan_motion(path, start)
+            total += 1
+            if not motion.success:
+                refused[motion.message] += 1
+                continue
+            fam = np.maximum(fam, sampled_shares(motion.trajectory, lim))
+            durations.append(motion.trajectory.duration)
+        worst = np.maximum(worst, fam)
+        if durations:
+            print(f"{name:22s} {len(durations):3d}/{len(paths)} motions  max|v|/vmax {fam[0].max():.4f}  "
+                  f"max|a|/amax {fam[1].max():.4f}  duration median {np.median(durations):.2f} s "
+                  f"[{min(durations):.2f}-{max(durations):.2f}]")
+    print(f"all {total} motions: {total - sum(refused.values())} built, max|v|/vmax {worst[0].max():.4f} "
+          f"(per joint {np.round(worst[0], 4).tolist()}), max|a|/amax {worst[1].max():.4f} "
+          f"(per joint {np.round(worst[1], 4).tolist()}); {sum(refused.values())} refused")
+    for message, n in refused.most_common():
+        print(f"  refused {n}x: {message}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="bench_timing", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--cases", type=int, default=50)
+    ap.add_argument("--seed", type=int, default=16)
+    ap.add_argument("--repeats", type=int, default=20, help="compiled timings per path")
+    ap.add_argument("--numpy-repeats", type=int, default=1, help="numpy reference timings per path (0: none)")
+    ap.add_argument("--jerk", action="store_true", help="apply robot.yaml's jerk limits too")
+    ap.add_argument("--max-jerk", type=float, nargs=2, metavar=("REVOLUTE", "PRISMATIC"),
+                    help="with --jerk: these jerk limits (rad/s^3, m/s^3) instead of robot.yaml's")
+    ap.add_argument("--motions", action="store_true",
+                    help="check the planner's full motions (plan_motion from rest at home) instead")
+    args = ap.parse_args(argv)
+    planner = RedundancyPlanner.from_files(default_robot_yaml(), default_map(3), time_budget=None)
+    RedundancyPlanner.warm_up()
+    families = {"random circles r 0.175": feasible_circles(planner, args.cases, np.random.default_rng(args.seed))}
+    families.update({k: [v] for k, v in demo_paths().items()})
+    if args.motions:
+        print(planner.robot.config.motion_limits.describe())
+        bench_motions(planner, families)
+        return 0
+    lim = bench_limits(planner.robot.config.motion_limits, args.jerk, args.max_jerk)
+    print(lim.describe())
+    bench_timing(planner, families, lim, args)
     return 0
 
 
