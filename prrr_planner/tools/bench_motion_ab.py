@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 
 import numpy as np
@@ -61,6 +62,12 @@ def measure(cases: int, seed: int, out: str) -> None:
               for name in ("build_trajectory", "check_motion", "limits_exceeded") if hasattr(motion_facade, name)}
     for name, timer in timers.items():
         setattr(motion_facade, name, timer)
+    # Inside the build, where the trees have them: the timing and the waypoints' poses (forward kinematics).
+    build_module = sys.modules[timers["build_trajectory"].fn.__module__]
+    inner = {name: _Timer(getattr(build_module, name)) for name in ("timed_pieces", "waypoint_poses")
+             if hasattr(build_module, name)}
+    for name, timer in inner.items():
+        setattr(build_module, name, timer)
     (x0, x1), (y0, y1) = np.asarray(robot.config.workspace)
     rng = np.random.default_rng(seed)
     paths = []
@@ -73,7 +80,7 @@ def measure(cases: int, seed: int, out: str) -> None:
     with open(out, "w", encoding="utf-8") as f:
         for c in paths:
             path = _circle(c)
-            for timer in timers.values():
+            for timer in (*timers.values(), *inner.values()):
                 timer.ms = 0.0
             t0 = time.perf_counter()
             plan = planner.plan(path, start)
@@ -84,7 +91,8 @@ def measure(cases: int, seed: int, out: str) -> None:
             f.write(json.dumps({"center": c, "F": float(plan.objective).hex(), "plan_ok": bool(plan.success),
                                 "ok": bool(m.success), "message": m.message, "plan_ms": (t1 - t0) * 1e3,
                                 "motion_ms": (t2 - t1) * 1e3, "build_ms": timers["build_trajectory"].ms,
-                                "check_ms": check}) + "\n")
+                                "check_ms": check,
+                                "parts_ms": {k: t.ms for k, t in (*timers.items(), *inner.items())}}) + "\n")
 
 
 def _spread(v) -> str:
@@ -110,6 +118,10 @@ def compare(a: str, b: str) -> None:
         rest = [x["motion_ms"] - x["build_ms"] - x["check_ms"] for x in r]
         print(f"| {name} | {_spread(col['plan_ms'])} | {_spread(col['motion_ms'])} | {_spread(col['build_ms'])} | "
               f"{_spread(col['check_ms'])} | {_spread(rest)} | {_spread(total)} | {sum(x['ok'] for x in r)}/{len(r)} |")
+    for name, r in rows.items():
+        parts = sorted({k for x in r for k in x.get("parts_ms", {})})
+        print(f"  {name} medians [ms]: " + ", ".join(f"{k} {np.median([x['parts_ms'].get(k, 0.0) for x in r]):.2f}"
+                                                     for k in parts))
     for name, r in rows.items():
         refused = sorted({x["message"] for x in r if not x["ok"]})
         for msg in refused:
