@@ -133,7 +133,7 @@ class PathCoverer:
     The grid is regular, so the grid points within ρ_max of a trajectory point are a fixed stencil of
     (φ, x, y) offsets around its nearest grid point, sorted by distance; each point walks only the
     prefix that the largest radius in a box around it can reach (a pair search by stencil beats a
-    k-d tree over the domain; see docs/notes/h-maps.md).
+    k-d tree over the domain; see docs/benchmark.md, notes from the restructuring).
 
     Parameters
     ----------
