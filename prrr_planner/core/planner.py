@@ -269,6 +269,29 @@ class RedundancyPlanner:
         pose = np.asarray(state.pose, dtype=np.float64).reshape(1, 3)
         return float(self.robot.singularity_side(pose, np.asarray(state.joints, dtype=np.float64)[:3])[0])
 
+    def _optimization_points(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(optimization points (K, 3), their radii ρ (K,), m): the map's cover (Sec. III-B) or every point."""
+        if not VARIANTS[self.settings.variant].reduced_points:
+            return X, np.zeros(len(X))
+        cover = self.coverer.cover(X)
+        points = cover.optimization_points
+        return points, np.where(cover.from_map, self.coverer.radius_at(points), 0.0)
+
+    def _optimize(self, points: np.ndarray, side: float, started: float):
+        """SPSO-2011 over q_r on ``points`` (compiled or the numpy reference), within what is left of the budget."""
+        s = self.settings
+        early = VARIANTS[s.variant].early_termination
+        budget = None if s.time_budget is None else max(s.time_budget - (time.perf_counter() - started), 1e-4)
+        stops = {"swarm_size": s.swarm_size, "max_evaluations": s.max_evaluations, "time_budget": budget,
+                 "stagnation": s.stagnation, "stagnation_tol": s.stagnation_tol,
+                 "target": None if s.target is None else -s.target, "rng": np.random.default_rng(s.seed)}
+        if s.compiled and not self.compiled:
+            jit.use_compiled(True)                 # numba is missing: one warning for the package
+        if self.compiled:
+            return spso_compiled.optimize_path(self.robot, points, early=early, side=side, **stops)
+        objective = PathObjective(self.robot, points, early=early, block_growth=s.block_growth, side=side)
+        return spso(objective, self.robot.stroke_bounds(), bounded=objective.bounded, **stops)
+
     def plan(self, poses, start=None) -> Plan:
         """Plan q_r for a path of poses (N, 3) = (x [m], y [m], φ [rad]); never raises on bad input.
 
@@ -296,26 +319,8 @@ class RedundancyPlanner:
                                     "move it to a regular configuration first", start_time)
         start = start_time
         X = self.resample(p)
-        variant = VARIANTS[s.variant]
-        if variant.reduced_points:
-            cover = self.coverer.cover(X)
-            points = cover.optimization_points
-            radii = np.where(cover.from_map, self.coverer.radius_at(points), 0.0)
-        else:
-            points, radii = X, np.zeros(len(X))
-        budget = None if s.time_budget is None else max(s.time_budget - (time.perf_counter() - start), 1e-4)
-        stops = {"swarm_size": s.swarm_size, "max_evaluations": s.max_evaluations, "time_budget": budget,
-                 "stagnation": s.stagnation, "stagnation_tol": s.stagnation_tol,
-                 "target": None if s.target is None else -s.target, "rng": np.random.default_rng(s.seed)}
-        if s.compiled and not self.compiled:
-            jit.use_compiled(True)                 # numba is missing: one warning for the package
-        if self.compiled:
-            result = spso_compiled.optimize_path(self.robot, points, early=variant.early_termination, side=side,
-                                                 **stops)
-        else:
-            objective = PathObjective(self.robot, points, early=variant.early_termination,
-                                      block_growth=s.block_growth, side=side)
-            result = spso(objective, self.robot.stroke_bounds(), bounded=objective.bounded, **stops)
+        points, radii = self._optimization_points(X)
+        result = self._optimize(points, side, start)
         q = result.x
         lam = self.robot.lambdas_from_q(q)
         reduced = -result.value

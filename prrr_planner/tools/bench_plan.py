@@ -121,8 +121,8 @@ def bench_motion_check(robot: Robot, cases: int, seed: int, substeps: int = 4, r
     rb = robot.with_redundancy(3)
     planner = RedundancyPlanner(rb, load_map(default_map(3), rb), PlannerSettings(time_budget=None))
     rng = np.random.default_rng(seed)
-    home = rb.config.home_pose
-    start = RobotState(home, np.r_[np.zeros(3), rb.inverse_kinematics(home[None], np.zeros(3)).theta[0]])
+    start = RobotState.at_rest(rb)
+    home = start.pose
     trajectories = []
     while len(trajectories) < cases:
         c = (rng.uniform(0.45, 0.75), rng.uniform(0.35, 0.55))

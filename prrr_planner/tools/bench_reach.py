@@ -43,9 +43,7 @@ MIN_F = 0.1
 
 def home_state(robot: Robot) -> RobotState:
     """The robot at rest at ``home_pose`` with λ = 0."""
-    pose = np.asarray(robot.config.home_pose, dtype=np.float64)
-    theta = robot.inverse_kinematics(pose[None], np.zeros(3)).theta[0]
-    return RobotState(pose, np.r_[np.zeros(3), theta])
+    return RobotState.at_rest(robot)
 
 
 def rotated_circles(planner: RedundancyPlanner, n: int, rng: np.random.Generator, points: int = 60) -> list:
