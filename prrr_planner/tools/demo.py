@@ -17,10 +17,24 @@ import numpy as np
 from prrr_planner.tools.paths import circle, figure_eight
 from prrr_planner.tools.ros_env import loopback_domain
 
+# The demo's planner parameters (also what plot_motion draws the demo paths with).
+SPEED_MPS = 0.25
+RECONFIGURATION_SPEED_MPS = 0.2
+
+
+def demo_paths() -> dict[str, tuple[str, np.ndarray]]:
+    """The demo's paths by short name (circle, figure8, turning): (description, poses (N, 3))."""
+    turning = circle((0.6, 0.45), 0.1, 200)
+    turning[:, 2] = 0.4 * np.sin(np.linspace(0.0, 2.0 * np.pi, len(turning)))
+    return {"circle": ("circle r = 0.15 m around (0.60, 0.45)", circle((0.6, 0.45), 0.15, 200)),
+            "figure8": ("figure-eight 0.2 m wide around (0.60, 0.50)", figure_eight((0.6, 0.5), 0.1, 200)),
+            "turning": ("circle r = 0.10 m turning the platform by up to ±0.4 rad", turning)}
+
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="demo", description=__doc__)
-    ap.add_argument("--speed", type=float, default=0.25, help="Cartesian speed along the paths, m/s (0.25)")
+    ap.add_argument("--speed", type=float, default=SPEED_MPS,
+                    help=f"largest Cartesian speed along the paths, m/s ({SPEED_MPS})")
     ap.add_argument("--variant", default="c/m", help="planner variant (c/m)")
     ap.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: random 5..94)")
     args = ap.parse_args(argv)
@@ -34,16 +48,11 @@ def main(argv=None) -> int:
     print(f"starting prrr_planner and prrr_controller (ROS_DOMAIN_ID={domain}, logs in {logdir}); the first "
           "start compiles the planner's kernels (cached afterwards)")
     planner_args = ["-p", f"variant:={args.variant}", "-p", f"cartesian_speed_mps:={args.speed}",
-                    "-p", "reconfiguration_speed_mps:=0.2"]
+                    "-p", f"reconfiguration_speed_mps:={RECONFIGURATION_SPEED_MPS}"]
     try:
         with running_nodes({"planner": ("planner_node", planner_args), "controller": ("controller_node", [])},
                            domain_id=domain, log_dir=logdir) as run:
-            turning = circle((0.6, 0.45), 0.1, 200)
-            turning[:, 2] = 0.4 * np.sin(np.linspace(0.0, 2.0 * np.pi, len(turning)))
-            paths = {"circle r = 0.15 m around (0.60, 0.45)": circle((0.6, 0.45), 0.15, 200),
-                     "figure-eight 0.2 m wide around (0.60, 0.50)": figure_eight((0.6, 0.5), 0.1, 200),
-                     "circle r = 0.10 m turning the platform by up to ±0.4 rad": turning}
-            failures = sum(not run_one(run.client, name, path) for name, path in paths.items())
+            failures = sum(not run_one(run.client, name, path) for name, path in demo_paths().values())
             return 1 if failures else 0
     except RuntimeError as exc:
         print(f"{exc}\n(logs in {logdir})", file=sys.stderr)
