@@ -27,6 +27,7 @@ from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
+from prrr_planner.core.execution.limit_check import limit_ratios  # noqa: E402
 from prrr_planner.core.execution.timeline import Timeline  # noqa: E402
 from prrr_planner.core.execution.trajectory import JointTrajectory as CoreTrajectory  # noqa: E402
 from prrr_planner.core.kinematics.robot import Robot  # noqa: E402
@@ -138,6 +139,12 @@ def test_path_gives_actuators_and_trajectory_that_agree_with_the_core(system):
     np.testing.assert_allclose(last[:3], expected.lambdas, atol=1e-12)
     np.testing.assert_allclose(np.angle(np.exp(1j * (last[3:] - expected.theta[-1]))), 0, atol=1e-9)
     assert all(len(p.velocities) == 6 for p in traj.points)
+    # The peak shares of the limits it reports are those of the trajectory it sent (timed within the limits).
+    q, v, a = (np.array([getattr(p, k) for p in traj.points]) for k in ("positions", "velocities", "accelerations"))
+    sent = CoreTrajectory(t, q, v, accelerations=a)
+    peaks = limit_ratios(sent, ROBOT.config.motion_limits).max(axis=1)
+    for key, peak in zip(("peak_velocity_share", "peak_acceleration_share"), peaks):
+        assert 0 < float(out[key]) <= 1 and float(out[key]) == pytest.approx(peak, abs=1e-4), (key, out[key], peak)
 
 
 def assert_ends_at(client, path, joints):

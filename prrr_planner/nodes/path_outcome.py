@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from prrr_planner.core.execution.limit_check import limit_ratios
+from prrr_planner.core.kinematics.limits import JointLimits
 from prrr_planner.core.motion import Motion
 from prrr_planner.core.planner import Plan
 from prrr_planner.nodes import protocol
@@ -38,13 +40,19 @@ def plan_figures(plan: Plan) -> dict:
             "variant": plan.variant}
 
 
-def ok_figures(job: PathJob, marks: list[float], motion: Motion, start_ns: int) -> dict:
-    """The figures of an ok outcome; ``marks``: handling began, state, plan, motion, published, answered."""
+def ok_figures(job: PathJob, marks: list[float], motion: Motion, start_ns: int, limits: JointLimits) -> dict:
+    """The figures of an ok outcome; ``marks``: handling began, state, plan, motion, published, answered.
+
+    ``limits``: the joint limits the motion was timed under; the peak |v| / v_max and |a| / a_max over
+    all joints are reported as shares (1 = a joint at its limit).
+    """
     traj = motion.trajectory
+    peaks = limit_ratios(traj, limits).max(axis=1)
     return {"handling_time_ms": f"{(marks[-1] - marks[0]) * 1e3:.3f}",
             "queued_ms": f"{(marks[0] - job.received) * 1e3:.3f}",
             # where the time went: message in -> robot state -> plan -> motion -> published -> controller's answer
             "time_split_ms": " ".join(f"{(b - a) * 1e3:.2f}" for a, b in zip(marks, marks[1:])),
             "trajectory_points_sent": len(traj.times), "trajectory_duration_s": f"{traj.duration:.3f}",
             protocol.TRAJECTORY_STAMP: protocol.ns_key(start_ns),
-            "motion_min_dexterity": f"{motion.check.min_dexterity:.4f}"}
+            "motion_min_dexterity": f"{motion.check.min_dexterity:.4f}",
+            "peak_velocity_share": f"{peaks[0]:.4f}", "peak_acceleration_share": f"{peaks[1]:.4f}"}

@@ -284,7 +284,10 @@ class PlannerNode(Node):
         except _Refusal as exc:
             self._report(job, protocol.Outcome.ERROR, str(exc), exc.plan)
             return
-        self._report(job, protocol.Outcome.OK, motion.message, plan, extra=ok_figures(job, marks, motion, start_ns))
+        limits = settings.motion.joint_limits                 # the limits motion_for_plan timed it under
+        limits = planner.robot.config.motion_limits if limits is None else limits
+        self._report(job, protocol.Outcome.OK, motion.message, plan,
+                     extra=ok_figures(job, marks, motion, start_ns, limits))
         self.pub_markers.publish(plan_markers(self.robot, plan, self.map.delta, settings.frame_id,
                                               self.get_clock().now().to_msg()))
 

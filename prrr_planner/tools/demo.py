@@ -78,7 +78,9 @@ def run_one(client, name: str, path: np.ndarray) -> bool:
           f"(answer after {latency:.1f} ms)")
     print(f"   dexterity over the whole path F = {float(out['objective']):.4f} "
           f"(over the optimization points {float(out['reduced_objective']):.4f})")
-    print(f"   trajectory: {out['trajectory_points_sent']} waypoints, {out['trajectory_duration_s']} s; executing ...")
+    shares = float(out["peak_velocity_share"]), float(out["peak_acceleration_share"])
+    print(f"   trajectory: {out['trajectory_points_sent']} waypoints, {out['trajectory_duration_s']} s; peak velocity "
+          f"{shares[0]:.0%} and acceleration {shares[1]:.0%} of the joints' limits; executing ...")
     duration = float(out["trajectory_duration_s"])
     done = client.controller_status(lambda v: v["message"] == "trajectory done", duration + 30.0, since=mark)
     if done is None:
