@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from prrr_planner.core.execution.limit_check import limit_ratios
 from prrr_planner.core.kinematics.limits import JointLimits
 from prrr_planner.core.motion import Motion
@@ -40,14 +42,27 @@ def plan_figures(plan: Plan) -> dict:
             "variant": plan.variant}
 
 
-def ok_figures(job: PathJob, marks: list[float], motion: Motion, start_ns: int, limits: JointLimits) -> dict:
+def peak_shares(trajectory, limits: JointLimits, compiled: bool) -> np.ndarray:
+    """Peak |v| / v_max and |a| / a_max over all joints of the continuous motion, (2,); 1 = at a limit.
+
+    :func:`~prrr_planner.core.execution.limit_check.limit_ratios`; ``compiled`` takes its peaks from the
+    numba twin (the numpy reference costs milliseconds on every ok answer).
+    """
+    if not compiled:
+        return limit_ratios(trajectory, limits).max(axis=1)[:2]
+    from prrr_planner.core.execution.timing_compiled import segment_peaks
+    peaks = segment_peaks(trajectory.times, trajectory.positions, trajectory.velocities,
+                          trajectory.accelerations).max(axis=1)[:2]
+    tops = np.vstack([limits.max_velocity, limits.max_acceleration])
+    return np.where(np.isfinite(tops), peaks / tops, 0.0).max(axis=1)
+
+
+def ok_figures(job: PathJob, marks: list[float], motion: Motion, start_ns: int, shares) -> dict:
     """The figures of an ok outcome; ``marks``: handling began, state, plan, motion, published, answered.
 
-    ``limits``: the joint limits the motion was timed under; the peak |v| / v_max and |a| / a_max over
-    all joints are reported as shares (1 = a joint at its limit).
+    ``shares``: the motion's :func:`peak_shares` (velocity, acceleration) of the limits it was timed under.
     """
     traj = motion.trajectory
-    peaks = limit_ratios(traj, limits).max(axis=1)
     return {"handling_time_ms": f"{(marks[-1] - marks[0]) * 1e3:.3f}",
             "queued_ms": f"{(marks[0] - job.received) * 1e3:.3f}",
             # where the time went: message in -> robot state -> plan -> motion -> published -> controller's answer
@@ -55,4 +70,4 @@ def ok_figures(job: PathJob, marks: list[float], motion: Motion, start_ns: int, 
             "trajectory_points_sent": len(traj.times), "trajectory_duration_s": f"{traj.duration:.3f}",
             protocol.TRAJECTORY_STAMP: protocol.ns_key(start_ns),
             "motion_min_dexterity": f"{motion.check.min_dexterity:.4f}",
-            "peak_velocity_share": f"{peaks[0]:.4f}", "peak_acceleration_share": f"{peaks[1]:.4f}"}
+            "peak_velocity_share": f"{shares[0]:.4f}", "peak_acceleration_share": f"{shares[1]:.4f}"}

@@ -57,7 +57,7 @@ from prrr_planner.nodes.common import (
 )
 from prrr_planner.nodes.conversions import MessageError, poses_from_path_arrays, yaw_from_quaternion
 from prrr_planner.nodes.markers import plan_markers
-from prrr_planner.nodes.path_outcome import PathJob, job_values, ok_figures, plan_figures
+from prrr_planner.nodes.path_outcome import PathJob, job_values, ok_figures, peak_shares, plan_figures
 from prrr_planner.nodes.planner_settings import PARAMETERS, TOPICS, PlannerNodeSettings, check_values, settings_from
 from prrr_planner.nodes.spin import run
 from prrr_planner.resources import default_map, default_robot_yaml
@@ -285,9 +285,10 @@ class PlannerNode(Node):
             self._report(job, protocol.Outcome.ERROR, str(exc), exc.plan)
             return
         limits = settings.motion.joint_limits                 # the limits motion_for_plan timed it under
-        limits = planner.robot.config.motion_limits if limits is None else limits
+        shares = peak_shares(motion.trajectory, planner.robot.config.motion_limits if limits is None else limits,
+                             planner.compiled)
         self._report(job, protocol.Outcome.OK, motion.message, plan,
-                     extra=ok_figures(job, marks, motion, start_ns, limits))
+                     extra=ok_figures(job, marks, motion, start_ns, shares))
         self.pub_markers.publish(plan_markers(self.robot, plan, self.map.delta, settings.frame_id,
                                               self.get_clock().now().to_msg()))
 
