@@ -65,7 +65,8 @@ def test_trajectory_structure(plan_and_robot):
     assert speed.max() <= 0.1 * 1.01          # the cap holds at the waypoints (by a finite difference here)
     assert np.abs(tr.velocities[:k, :3]).max() <= 0.05 * (1 + 1e-9)
     assert limit_ratios(tr, robot.config.motion_limits).max() <= 1.0 + 1e-9
-    assert tr.min_dexterity >= 0.05 and jac.shape == tr.poses.shape
+    assert np.isnan(tr.min_dexterity) and jac.shape == tr.poses.shape   # the motion check reports it
+    assert np.abs(tr.times * 1e9 - np.round(tr.times * 1e9)).max() < 1e-3     # whole nanoseconds, as sent
 
 
 def robot_twist(robot, tr):

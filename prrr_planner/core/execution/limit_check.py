@@ -13,8 +13,9 @@ from .. import jit
 from ..kinematics.limits import JointLimits
 from .timing import segment_peaks
 
-# Peaks may exceed a limit by this relative amount (rounding of the peak search, ~1e-12 in practice).
-RELATIVE_TOLERANCE = 1e-9
+# Peaks may exceed a limit by this relative amount: the timing aims at the limit itself, and the times a
+# message carries (whole nanoseconds) move a jerk peak of a 5 ms segment by ~1e-7 relative.
+RELATIVE_TOLERANCE = 1e-6
 _UNITS = {"velocity": ("m/s", "rad/s"), "acceleration": ("m/s^2", "rad/s^2"), "jerk": ("m/s^3", "rad/s^3")}
 
 

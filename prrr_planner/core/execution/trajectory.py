@@ -295,10 +295,11 @@ def build_trajectory(robot: Robot, plan, start, settings: MotionSettings, *, lim
     if stop is not None:
         timed = _after_stop(stop, *timed)
     times, pos, vel, acc, wp_poses, n_reconf = timed
-    known = np.isfinite(wp_poses).all(axis=1)
-    dex = robot.dexterity(wp_poses[known], pos[known, :3])
+    # Times as the message carries them (whole nanoseconds), so what is checked is what the controller runs.
+    times = np.round(times * 1e9) / 1e9
     how = f"{stop.message}, " if stop is not None else ""
-    return TrajectoryResult(JointTrajectory(times, pos, vel, wp_poses, n_reconf, float(dex.min()), acc),
+    # min_dexterity stays NaN: the motion check gives the lowest dexterity of the continuous motion.
+    return TrajectoryResult(JointTrajectory(times, pos, vel, wp_poses, n_reconf, accelerations=acc),
                             f"{how}reconfiguration ({reconf.message}) then the path", reconf)
 
 
