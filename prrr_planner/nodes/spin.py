@@ -1,21 +1,58 @@
-"""The Jazzy ``main()`` of every node: init, build, spin until shutdown, clean up (demo_nodes_py style)."""
+"""The Jazzy ``main()`` of every node: init, build, spin until shutdown, clean up (demo_nodes_py style).
+
+Everything a user can get wrong before the node serves (the command line, a params file, a parameter,
+the robot or map files) ends the process with one ``[FATAL]`` line and exit code 2, as ``ros2 run``
+users expect from a command-line tool; never a traceback.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import os
 import sys
+import tempfile
 from pathlib import Path
 
 import rclpy
 import yaml
+from rclpy.exceptions import NameValidationException
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
 from prrr_planner.core.kinematics.config import yaml_problem
 
-EXIT_CONFIG = 2                # a configuration the node refuses (bad parameter, file or robot)
+EXIT_CONFIG = 2                # a configuration the node refuses (bad parameter, file, command line or robot)
+PARAMETERS_KEY = "ros__parameters"
+LAYOUT = "<node>: ros__parameters: {name: value, ...}, e.g. /**/prrr_planner: ros__parameters: ..."
+
+
+def layout_problem(data, where: str = "") -> str:
+    """Why a loaded params file is not the layout rcl reads (node or namespace keys down to ``ros__parameters``).
+
+    rcl rejects a list or a value above ``ros__parameters`` with a traceback, and an empty file
+    silently; '' when the layout is fine.
+    """
+    if data is None and not where:
+        return f"empty; give {LAYOUT}"
+    if not isinstance(data, dict):
+        what = type(data).__name__ if data is not None else "nothing"
+        return f"{where or 'the top level'} holds a YAML {what}, not node names; give {LAYOUT}"
+    for key, value in data.items():
+        inner = f"{where}{key}"
+        if key == PARAMETERS_KEY:
+            if not isinstance(value, dict):
+                return f"{inner} must map parameter names to values, got {value!r}"
+            continue
+        if not isinstance(value, dict):
+            return f"{inner}: a value outside {PARAMETERS_KEY}; give {LAYOUT}"
+        problem = layout_problem(value, inner + ": ")
+        if problem:
+            return problem
+    return ""
 
 
 def params_file_problem(argv: list[str]) -> str:
-    """The first ``--params-file`` after ``--ros-args`` that is missing or not YAML: one line, or ''."""
+    """The first ``--params-file`` after ``--ros-args`` that is missing, not YAML or no params file; one line or ''."""
     if "--ros-args" not in argv:
         return ""
     args = argv[argv.index("--ros-args") + 1:]
@@ -27,12 +64,56 @@ def params_file_problem(argv: list[str]) -> str:
             return (f"params file {value}: no such file; give an existing one, e.g. "
                     "share/prrr_planner/config/planner.yaml of the install")
         try:
-            yaml.safe_load(path.read_text())
+            data = yaml.safe_load(path.read_text())
         except (OSError, UnicodeDecodeError) as exc:
             return f"params file {value}: cannot read it ({exc}); check its permissions and encoding"
         except yaml.YAMLError as exc:
             return f"params file {value}: not valid YAML ({yaml_problem(exc)}); fix the file"
+        problem = layout_problem(data)
+        if problem:
+            return f"params file {value}: {problem}"
     return ""
+
+
+HINTS = (("parameter override", "give -p name:=value"), ("remap rule", "give -r from:=to, e.g. -r __ns:=/robot1"),
+         ("params-file", "give --params-file <path>"), ("log", "give --log-level <level> or <logger>:=<level>"))
+
+
+def rcl_problem(exc: Exception) -> str:
+    """The reason rcl gives for refusing the command line, without its lexer details, and what to give instead."""
+    text = str(exc).removeprefix("failed to initialize rcl: ")
+    text = text.split(", at /")[0].split(". Error:")[0].rstrip(".")
+    hint = next((h for key, h in HINTS if key in text), "see ros2 run <package> <node> --ros-args --help")
+    return f"bad command line: {text}; {hint}"
+
+
+@contextlib.contextmanager
+def _stderr_held():
+    """Hold back what C code writes to stderr; replay it unless the block raises.
+
+    rcl logs its own lines (``Failed to parse global arguments``) before it raises; the one fatal line
+    that follows says it all, so on failure they are dropped.
+    """
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as held:
+        os.dup2(held.fileno(), 2)
+        ok = False
+        try:
+            yield
+            ok = True
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            if ok:
+                held.seek(0)
+                sys.stderr.write(held.read().decode(errors="replace"))
+                sys.stderr.flush()
+
+
+def _fatal(name: str, problem: str) -> int:
+    print(f"[FATAL] [{name}]: cannot start: {problem}", file=sys.stderr)
+    return EXIT_CONFIG
 
 
 def run(make_node, name: str, startup_errors: tuple[type[Exception], ...], args=None, help_text: str = "") -> int:
@@ -47,15 +128,21 @@ def run(make_node, name: str, startup_errors: tuple[type[Exception], ...], args=
         return 0
     problem = params_file_problem(argv)
     if problem:
-        print(f"[FATAL] [{name}]: cannot start: {problem}", file=sys.stderr)
-        return EXIT_CONFIG
-    rclpy.init(args=argv)
+        return _fatal(name, problem)
+    try:
+        with _stderr_held():
+            rclpy.init(args=argv)
+    except _rclpy.RCLError as exc:         # rcl parses --ros-args here: -p without a value, a bad remap, ...
+        return _fatal(name, rcl_problem(exc))
     try:
         node = make_node()
     except startup_errors as exc:
         rclpy.logging.get_logger(name).fatal(f"cannot start: {exc}")
         rclpy.try_shutdown()
         return EXIT_CONFIG
+    except (_rclpy.RCLError, NameValidationException) as exc:   # e.g. -r __node:=1st or -r __ns:=bad-ns
+        rclpy.try_shutdown()
+        return _fatal(name, rcl_problem(exc))
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
