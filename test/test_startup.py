@@ -72,3 +72,104 @@ def test_a_bad_command_line_is_one_line_and_exit_2(case, domain_id):
     code, text = start_up("controller_node", args, domain_id)
     assert_one_fatal_line(code, text, "bad command line")
     assert reason in text, text
+
+
+def test_help_prints_readable_ranges():
+    proc = subprocess.run([sys.executable, "-m", "prrr_planner.nodes.planner_node", "--help"],
+                          env=ros_environment(99), capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert "e+0" not in proc.stdout and "seed = 0 [0 .. no limit]" in proc.stdout, proc.stdout
+    assert "swarm_size = 40 [2 .. 1000]" in proc.stdout and "max_evaluations = 50000 [1 .. 100000000]" in proc.stdout
+    from prrr_planner.nodes.planner_settings import PARAMETERS
+    listed = {line.split(" = ")[0].strip() for line in proc.stdout.splitlines() if " = " in line}
+    assert set(PARAMETERS) <= listed, set(PARAMETERS) - listed
+
+
+def test_refusals_name_the_parameter_not_the_settings_class():
+    from prrr_planner.nodes.planner_settings import PARAMETERS, check_values
+    values = {name: p.default for name, p in PARAMETERS.items()}
+    assert check_values(values) == ""
+    reason = check_values({**values, "cartesian_speed_mps": 0.0})
+    assert reason.startswith("cartesian_speed_mps must be"), reason
+    reason = check_values({**values, "variant": "z/z"})
+    assert reason.startswith("variant must be one of") and "Settings" not in reason, reason
+
+
+def _start(module: str, args: list[str], domain_id: int, log, **env) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", f"prrr_planner.nodes.{module}", "--ros-args", *args],
+                            env={**ros_environment(domain_id), **env}, stdout=log, stderr=subprocess.STDOUT)
+
+
+def _wait_for(path, words: list[str], proc: subprocess.Popen, timeout: float = 90.0) -> str:
+    """The log at ``path`` once it holds every one of ``words`` (fails if the process ends first)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        text = path.read_text()
+        if all(w in text for w in words):
+            return text
+        assert proc.poll() is None, f"exit {proc.returncode}:\n{text}"
+        time.sleep(0.2)
+    raise AssertionError(f"no {words} in {timeout} s:\n{path.read_text()}")
+
+
+def _stop(proc: subprocess.Popen) -> int:
+    proc.terminate()
+    try:
+        return proc.wait(10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.wait(10)
+
+
+def test_an_unknown_key_is_reported_once_with_the_nearest_name(tmp_path, domain_id):
+    params = tmp_path / "params.yaml"
+    params.write_text("/**/prrr_controller:\n  ros__parameters:\n    rate_hzz: 50.0\n    max_waypoints: 500\n")
+    log_path = tmp_path / "controller.log"
+    with log_path.open("w") as log:
+        proc = _start("controller_node", ["-r", "__ns:=/unknown", "--params-file", str(params)], domain_id, log)
+    try:
+        text = _wait_for(log_path, ["ready"], proc)
+        time.sleep(1.5)                     # the 1 Hz status must not repeat the warning
+        text = log_path.read_text()
+        warnings = [line for line in text.splitlines() if "unknown parameter" in line]
+        assert len(warnings) == 1 and "WARN" in warnings[0], text
+        assert "'rate_hzz' (did you mean 'rate_hz'?)" in warnings[0] and "max_waypoints" not in warnings[0], text
+        assert proc.poll() is None, text
+    finally:
+        assert _stop(proc) == 0, log_path.read_text()
+
+
+def test_the_kernels_line_says_whether_they_were_compiled(tmp_path, domain_id):
+    """A fresh numba cache: the first start compiles, the second loads what the first cached."""
+    cache = tmp_path / "numba"
+    lines = []
+    for run in range(2):
+        log_path = tmp_path / f"controller{run}.log"
+        with log_path.open("w") as log:
+            proc = _start("controller_node", ["-r", f"__ns:=/cache{run}"], domain_id, log,
+                          NUMBA_CACHE_DIR=str(cache))
+        try:
+            text = _wait_for(log_path, ["ready"], proc, timeout=240.0)
+        finally:
+            _stop(proc)
+        lines.append([line for line in text.splitlines() if "kernels" in line])
+    assert len(lines[0]) == 1 and "kernels compiled in" in lines[0][0] and str(cache) in lines[0][0], lines
+    assert len(lines[1]) == 1 and "kernels loaded from the cache in" in lines[1][0], lines
+
+
+def test_a_second_node_with_the_same_name_is_reported_on_both_sides(tmp_path, domain_id):
+    logs = [tmp_path / f"controller{i}.log" for i in range(2)]
+    procs = []
+    try:
+        for path in logs:
+            with path.open("w") as log:
+                procs.append(_start("controller_node", ["-r", "__ns:=/twice"], domain_id, log))
+        for path, proc in zip(logs, procs):
+            text = _wait_for(path, ["ready", "2 nodes are named /twice/prrr_controller"], proc, timeout=120.0)
+            assert "WARN" in next(line for line in text.splitlines() if "2 nodes are named" in line), text
+        time.sleep(1.5)
+        for path in logs:
+            assert path.read_text().count("nodes are named") == 1, path.read_text()    # once, not every second
+    finally:
+        for proc in procs:
+            _stop(proc)

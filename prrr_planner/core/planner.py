@@ -96,7 +96,7 @@ class PlannerSettings:
         if self.spacing is not None and not self.spacing > 0:
             problems.append(f"spacing must be > 0 m or None, got {self.spacing!r}")
         if problems:
-            raise ValueError("PlannerSettings: " + "; ".join(problems))
+            raise ValueError("; ".join(problems))
 
 
 @dataclass(frozen=True)

@@ -9,9 +9,12 @@ fully qualified name and ``hardware_id`` the robot, so ``diagnostic_aggregator``
 
 from __future__ import annotations
 
+import difflib
 import os
 import sys
+import time
 from dataclasses import dataclass
+from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -133,14 +136,113 @@ def numba_cache_note() -> str | None:
     return os.environ.get("NUMBA_CACHE_DIR") or "no cache: every start compiles"
 
 
+INT32_MAX = 2**31 - 1           # the top of an integer range that means "no upper limit"
+
+
+def range_text(p: Param) -> str:
+    """A parameter's range as a reader writes it: integers as integers, the int32 top as 'no limit'."""
+    if p.low is None:
+        return ""
+    if isinstance(p.default, int) and not isinstance(p.default, bool):
+        high = "no limit" if p.high >= INT32_MAX else f"{int(p.high)}"
+        return f" [{int(p.low)} .. {high}]"
+    return f" [{p.low:g} .. {p.high:g}]"
+
+
+def unknown_parameters(node, known) -> str:
+    """One warning line naming each given parameter (params file or ``-p``) the node did not declare, or ''.
+
+    rclpy keeps such overrides without a word, so a misspelt key would silently leave the default in
+    place; each is named with the nearest declared parameter. Call it after every declaration.
+    """
+    # rclpy has no public view of the overrides rcl matched to this node's name (params file and -p).
+    given = getattr(node, "_parameter_overrides", {})
+    known = sorted(known)
+    unknown = [name for name in given if not node.has_parameter(name) and not name.startswith("qos_overrides.")]
+    if not unknown:
+        return ""
+    parts = []
+    for name in sorted(unknown):
+        close = difflib.get_close_matches(name, known, n=1, cutoff=0.5)
+        parts.append(f"'{name}'" + (f" (did you mean '{close[0]}'?)" if close else ""))
+    return f"ignoring {len(parts)} unknown parameter(s) given to this node: {', '.join(parts)}"
+
+
+class SetupWatch:
+    """What is wrong with how this node was started, though it can serve: unknown parameters, a name twice.
+
+    Unknown parameters are warned about once, at construction (call it after every declaration).
+    Another node with this node's fully qualified name is looked for at each :meth:`problems` call
+    (the 1 Hz status, so a few seconds after start and whenever one appears): two nodes of one name
+    answer each path twice under one status name and share parameter services, so each of them warns
+    once when it sees the other (and again if one comes back after leaving).
+    """
+
+    def __init__(self, node, known):
+        self.node = node
+        self.key = (node.get_name(), node.get_namespace())
+        self.count = 1
+        self.unknown = unknown_parameters(node, known)
+        if self.unknown:
+            node.get_logger().warning(self.unknown)
+
+    def problems(self) -> dict:
+        """The status values to add (none while all is well); the status level is 'warn' when there are any."""
+        count = sum(1 for key in self.node.get_node_names_and_namespaces() if key == self.key)
+        if count > 1 and self.count <= 1:
+            self.node.get_logger().warning(
+                f"{count} nodes are named {self.node.get_fully_qualified_name()}: paths, statuses and parameter "
+                "services are shared between them; give each robot its own namespace (-r __ns:=/robot2)")
+        self.count = max(count, 1)
+        out = {"nodes_with_this_name": self.count} if self.count > 1 else {}
+        if self.unknown:
+            out["unknown_parameters"] = self.unknown
+        return out
+
+
+def _cache_files(directory: str) -> dict[str, tuple[int, int]]:
+    """The numba cache index and data files below ``directory``: path -> (mtime ns, size)."""
+    out = {}
+    for path in Path(directory).rglob("*.nb[ic]"):
+        try:
+            st = path.stat()
+        except OSError:
+            continue
+        out[str(path)] = (st.st_mtime_ns, st.st_size)
+    return out
+
+
+def warm_up_kernels(logger, warm_up) -> None:
+    """Run ``warm_up()`` (the core's kernel warm-up) and log, after the fact, whether it compiled.
+
+    numba writes a kernel's index (``.nbi``) and code (``.nbc``) only when it compiled it, so files
+    new or changed in the cache directory mean a compile; none mean every kernel came from the cache.
+    """
+    note = numba_cache_note()
+    if note is None:
+        return
+    cache = os.environ.get("NUMBA_CACHE_DIR")
+    before = _cache_files(cache) if cache else {}
+    t0 = time.perf_counter()
+    warm_up()
+    seconds = time.perf_counter() - t0
+    if not cache:
+        logger.info(f"kernels compiled in {seconds:.1f} s ({note})")
+        return
+    written = sum(1 for path, stamp in _cache_files(cache).items() if before.get(path) != stamp)
+    if written:
+        logger.info(f"kernels compiled in {seconds:.1f} s ({written} cache files written to {cache})")
+    else:
+        logger.info(f"kernels loaded from the cache in {seconds:.1f} s ({cache})")
+
+
 def help_text(executable: str, summary: str, table: dict[str, Param], topics: list[tuple[str, str, str]]) -> str:
     """Usage of a node executable: how to start it, its parameters and its topics."""
     lines = [f"usage: ros2 run prrr_planner {executable} [--ros-args -r __ns:=/<robot> "
              "--params-file <share>/prrr_planner/config/planner.yaml -p name:=value ...]", "", summary, "",
              "parameters (defaults; config/planner.yaml in the package lists them all):"]
     for name, p in table.items():
-        rng = f" [{p.low:g} .. {p.high:g}]" if p.low is not None else ""
-        lines.append(f"  {name} = {p.default!r}{rng}{' (read-only)' if p.read_only else ''}: {p.description}")
+        lines.append(f"  {name} = {p.default!r}{range_text(p)}{' (read-only)' if p.read_only else ''}: {p.description}")
     lines += ["", "topics (relative names resolve in the node's namespace):"]
     lines += [f"  {direction:4} {name}  [{kind}]" for direction, name, kind in topics]
     return "\n".join(lines)

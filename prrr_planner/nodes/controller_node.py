@@ -47,10 +47,12 @@ from prrr_planner.nodes.common import (
     TRAJECTORIES,
     Diagnostics,
     Param,
+    SetupWatch,
     declare,
     help_text,
     robot_id,
     stamp_key_of,
+    warm_up_kernels,
 )
 from prrr_planner.nodes.conversions import MessageError, pose_msg
 from prrr_planner.nodes.markers import robot_markers
@@ -103,10 +105,12 @@ class ControllerNode(Node):
         # takes trajectories, parameter requests and the 1 Hz status, and nothing of that may delay a tick.
         self._stop = threading.Event()
         self._ticker = threading.Thread(target=self._tick_loop, name="prrr_controller_ticks", daemon=True)
+        self._setup = SetupWatch(self, PARAMETERS)
         self.create_timer(1.0, self._diagnose)
         self.add_on_set_parameters_callback(self._on_parameters)
         self._publish_markers(self.sim.snapshot())
-        RedundancyPlanner.warm_up()            # compile (first start) or load the validation kernels now
+        # The validation runs the planner's motion-check kernels: compile (first start) or load them now.
+        warm_up_kernels(self.get_logger(), RedundancyPlanner.warm_up)
         self._ticker.start()
         self.get_logger().info(f"ready: {len(self.names)} joints, home pose {self.sim.pose.tolist()}; trajectories "
                                f"on {self.sub_trajectory.topic_name}, joint states on {self.pub_joints.topic_name}")
@@ -217,9 +221,10 @@ class ControllerNode(Node):
     def _diagnose(self) -> None:
         """The 1 Hz status, with each endpoint's own count of matched peers (see planner_node)."""
         values = self._values()
-        level = "error" if values["state"] == "error" else "ok"
+        problems = self._setup.problems()
+        level = "error" if values["state"] == "error" else "warn" if problems else "ok"
         self.diagnostics.report(protocol.EXECUTION_STATUS, level, values["state"], {
-            **values, "trajectory_publishers": self.sub_trajectory.get_publisher_count(),
+            **values, **problems, "trajectory_publishers": self.sub_trajectory.get_publisher_count(),
             "joint_states_subscribers": self.pub_joints.get_subscription_count(),
             "pose_subscribers": self.pub_pose.get_subscription_count()})
 

@@ -50,10 +50,11 @@ from prrr_planner.nodes.common import (
     PATHS,
     TRAJECTORIES,
     Diagnostics,
+    SetupWatch,
     declare,
     help_text,
-    numba_cache_note,
     robot_id,
+    warm_up_kernels,
 )
 from prrr_planner.nodes.conversions import MessageError, poses_from_path_arrays, yaw_from_quaternion
 from prrr_planner.nodes.markers import plan_markers
@@ -124,6 +125,7 @@ class PlannerNode(Node):
         self._worker.start()
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
+        self._setup = SetupWatch(self, PARAMETERS)
         self.create_timer(1.0, self._diagnose)
         self._warm_up()
         self.get_logger().info(f"ready: r = {self.robot.redundancy}, map {self._map_path}, variant "
@@ -133,10 +135,7 @@ class PlannerNode(Node):
     # -- configuration ----------------------------------------------------------------------------
     def _warm_up(self) -> None:
         """Compile (or load from the cache) the kernels and run one plan, so the first path is as fast as the rest."""
-        note = numba_cache_note()
-        if note is not None:
-            self.get_logger().info(f"compiling kernels, first start only (cache: {note})")
-            self.get_logger().info(f"kernels ready in {RedundancyPlanner.warm_up():.1f} s")
+        warm_up_kernels(self.get_logger(), RedundancyPlanner.warm_up)
         start = RobotState.at_rest(self.robot)
         path = start.pose + np.array([[0.0, 0.0, 0.0], [0.01, 0.0, 0.0], [0.01, 0.01, 0.0]])
         motion_for_plan(self.planner, self.planner.plan(path, start), start, self.settings.motion)
@@ -359,7 +358,9 @@ class PlannerNode(Node):
                        "trajectory_subscribers": self.pub_trajectory.get_subscription_count(),
                        "actuators_subscribers": self.pub_actuators.get_subscription_count(),
                        "diagnostics_subscribers": self.diagnostics.publisher.get_subscription_count()})
-        self.diagnostics.report(protocol.NODE_STATUS, "ok", state, values)
+        problems = self._setup.problems()
+        values.update(problems)
+        self.diagnostics.report(protocol.NODE_STATUS, "warn" if problems else "ok", state, values)
 
     def _report(self, job: PathJob, outcome: protocol.Outcome, message: str, plan: Plan | None, extra=None) -> None:
         """The one outcome of path ``job``: diagnostics and one log line."""

@@ -7,6 +7,7 @@ Each row of :data:`PARAMETERS` names the settings field it sets and its unit sca
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 from prrr_planner.core.motion import MotionSettings
@@ -107,10 +108,30 @@ def settings_from(values: dict) -> PlannerNodeSettings:
                                motion=MotionSettings(**groups.pop("motion")), **groups.pop(""))
 
 
+def _field_names() -> dict[str, str]:
+    """Settings field -> the parameter that sets it, where their names differ (for refusal texts)."""
+    out = {}
+    for name, p in PARAMETERS.items():
+        for target in (p.to,) if isinstance(p.to, str) else p.to:
+            field = target.rpartition(".")[2]
+            if field != name:
+                out[field] = name
+    return out
+
+
+FIELD_PARAMETERS = _field_names()
+
+
+def in_parameter_names(reason: str) -> str:
+    """A settings refusal worded with the parameters' names (``stagnation_tol`` -> ``stagnation_tolerance``)."""
+    return re.sub(r"\b(" + "|".join(map(re.escape, FIELD_PARAMETERS)) + r")\b(?= must)",
+                  lambda m: FIELD_PARAMETERS[m.group(1)], reason)
+
+
 def check_values(values: dict) -> str:
-    """'' if the parameter values make valid settings, else the reason."""
+    """'' if the parameter values make valid settings, else the reason (naming the parameters)."""
     try:
         settings_from(values)
     except (ValueError, TypeError) as exc:
-        return str(exc)
+        return in_parameter_names(str(exc))
     return ""
