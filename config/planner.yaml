@@ -28,6 +28,13 @@
     frame_id: "prrr_base"
     max_poses: 10000
     max_path_length_m: 100.0      # longer paths are refused (bounds the work per path)
+    # Joint limits over robot.yaml's joint_limits (named as ros2_control's), for this robot's drives:
+    # joint_limits.<joint>.<key> for prismatic_1..3 (m/s, m/s^2, m/s^3) and revolute_1..3 (rad/s, ...),
+    # keys has_velocity_limits, max_velocity, has_acceleration_limits, max_acceleration, has_jerk_limits,
+    # max_jerk. Unset keys keep robot.yaml's value; a bad value is refused at start and at runtime.
+    # joint_limits.revolute_1.max_velocity: 1.5
+    # joint_limits.prismatic_2.max_acceleration: 0.5
+    # joint_limits.revolute_3.has_jerk_limits: false
 /**/prrr_controller:
   ros__parameters:
     robot_id: ""                  # "" = the namespace, or "prrr" at the root; names this robot in diagnostics hardware_id

@@ -10,7 +10,9 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
+from conftest import ROBOT_YAML
 
 pytestmark = pytest.mark.ros
 
@@ -80,7 +82,7 @@ def test_help_prints_readable_ranges():
     assert proc.returncode == 0, proc.stderr
     assert "e+0" not in proc.stdout and "seed = 0 [0 .. no limit]" in proc.stdout, proc.stdout
     assert "swarm_size = 40 [2 .. 1000]" in proc.stdout and "max_evaluations = 50000 [1 .. 100000000]" in proc.stdout
-    from prrr_planner.nodes.planner_settings import PARAMETERS
+    from prrr_planner.nodes.planner_settings import DECLARED as PARAMETERS
     listed = {line.split(" = ")[0].strip() for line in proc.stdout.splitlines() if " = " in line}
     assert set(PARAMETERS) <= listed, set(PARAMETERS) - listed
 
@@ -173,3 +175,67 @@ def test_a_second_node_with_the_same_name_is_reported_on_both_sides(tmp_path, do
     finally:
         for proc in procs:
             _stop(proc)
+
+
+def test_joint_limit_parameters_apply_over_the_robots_own():
+    from prrr_planner.core.kinematics.robot import Robot
+    from prrr_planner.nodes.planner_settings import LIMIT_PARAMETERS, PARAMETERS, check_values, settings_from
+
+    assert len(LIMIT_PARAMETERS) == 36 and not set(LIMIT_PARAMETERS) & set(PARAMETERS)
+    robot_limits = Robot.from_yaml(ROBOT_YAML).config.motion_limits
+    values = {name: p.default for name, p in PARAMETERS.items()}
+    assert settings_from(values, robot_limits).motion.joint_limits is None        # none set: the robot's own
+    values["joint_limits.revolute_1.max_velocity"] = 1.5
+    values["joint_limits.prismatic_2.has_jerk_limits"] = False
+    limits = settings_from(values, robot_limits).motion.joint_limits
+    expected = robot_limits.max_velocity.copy()
+    expected[3] = 1.5
+    np.testing.assert_array_equal(limits.max_velocity, expected)
+    assert not limits.has_jerk_limits[1] and limits.has_jerk_limits[[0, 2, 3, 4, 5]].all()
+    reason = check_values({**values, "joint_limits.revolute_2.max_acceleration": -1.0}, robot_limits)
+    assert reason == "joint_limits.revolute_2.max_acceleration: must be a finite number > 0; got -1.0", reason
+
+
+def test_a_bad_joint_limit_is_refused_at_start_and_at_runtime(tmp_path, domain_id):
+    params = tmp_path / "params.yaml"
+    params.write_text("/**/prrr_planner:\n  ros__parameters:\n    joint_limits.revolute_1.max_velocity: -2.0\n")
+    code, text = start_up("planner_node", ["-r", "__ns:=/limits", "--params-file", str(params)], domain_id)
+    assert_one_fatal_line(code, text, "joint_limits.revolute_1.max_velocity: must be a finite number > 0")
+
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    params.write_text("/**/prrr_planner:\n  ros__parameters:\n    joint_limits.revolute_1.max_velocity: 1.5\n")
+    log_path = tmp_path / "planner.log"
+    with log_path.open("w") as log:
+        proc = _start("planner_node", ["-r", "__ns:=/limits", "--params-file", str(params)], domain_id, log)
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    node = Node("prrr_limits_test", context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    try:
+        _wait_for(log_path, ["ready"], proc, timeout=120.0)
+        client = AsyncParameterClient(node, "/limits/prrr_planner")
+        assert client.wait_for_services(timeout_sec=30.0), log_path.read_text()
+
+        def call(future):
+            executor.spin_until_future_complete(future, timeout_sec=10.0)
+            assert future.done(), log_path.read_text()
+            return future.result()
+        name = "joint_limits.revolute_1.max_velocity"
+        got = call(client.get_parameters([name])).values[0].double_value
+        assert got == 1.5
+        (result,) = call(client.set_parameters([Parameter(name, value=0.0)])).results
+        assert not result.successful and result.reason.startswith(f"{name}: must be a finite number > 0"), result
+        (result,) = call(client.set_parameters([Parameter(name, value=1.0)])).results
+        assert result.successful, result
+        assert proc.poll() is None
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        assert _stop(proc) == 0, log_path.read_text()

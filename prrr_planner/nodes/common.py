@@ -44,6 +44,8 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability
 class Param:
     """One declared parameter: default, description (with units), range or read-only, and where it goes.
 
+    A default of None declares a parameter without a value (any type): unset means "not overridden".
+
     ``to`` names the settings field(s) its value sets, as ``"<group>.<field>"`` (a group such as
     ``planner`` is one settings dataclass) or ``"<field>"``; the value is multiplied by ``scale`` on the
     way (units: e.g. 1e-3 for ms -> s), and with ``zero_is_none`` a 0 means "off" (None).
@@ -65,7 +67,8 @@ class Param:
         return value * self.scale if self.scale != 1.0 else value
 
     def descriptor(self) -> ParameterDescriptor:
-        d = ParameterDescriptor(description=self.description, read_only=self.read_only)
+        d = ParameterDescriptor(description=self.description, read_only=self.read_only,
+                                dynamic_typing=self.default is None)
         if self.low is not None and isinstance(self.default, float):
             d.floating_point_range = [FloatingPointRange(from_value=float(self.low), to_value=float(self.high),
                                                          step=0.0)]
@@ -242,7 +245,8 @@ def help_text(executable: str, summary: str, table: dict[str, Param], topics: li
              "--params-file <share>/prrr_planner/config/planner.yaml -p name:=value ...]", "", summary, "",
              "parameters (defaults; config/planner.yaml in the package lists them all):"]
     for name, p in table.items():
-        lines.append(f"  {name} = {p.default!r}{range_text(p)}{' (read-only)' if p.read_only else ''}: {p.description}")
+        default = "(unset)" if p.default is None else repr(p.default)
+        lines.append(f"  {name} = {default}{range_text(p)}{' (read-only)' if p.read_only else ''}: {p.description}")
     lines += ["", "topics (relative names resolve in the node's namespace):"]
     lines += [f"  {direction:4} {name}  [{kind}]" for direction, name, kind in topics]
     return "\n".join(lines)

@@ -59,7 +59,14 @@ from prrr_planner.nodes.common import (
 from prrr_planner.nodes.conversions import MessageError, poses_from_path_arrays, yaw_from_quaternion
 from prrr_planner.nodes.markers import plan_markers
 from prrr_planner.nodes.path_outcome import PathJob, job_values, ok_figures, plan_figures
-from prrr_planner.nodes.planner_settings import PARAMETERS, TOPICS, PlannerNodeSettings, check_values, settings_from
+from prrr_planner.nodes.planner_settings import (
+    DECLARED,
+    PARAMETERS,
+    TOPICS,
+    PlannerNodeSettings,
+    check_values,
+    settings_from,
+)
 from prrr_planner.nodes.spin import run
 from prrr_planner.resources import default_map, default_robot_yaml
 
@@ -85,14 +92,16 @@ class PlannerNode(Node):
     def __init__(self, **kwargs):
         super().__init__("prrr_planner", **kwargs)
         try:
-            values = declare(self, PARAMETERS)
+            values = declare(self, DECLARED)
         except (ParameterException, InvalidParameterTypeException) as exc:   # e.g. out of range
             raise StartupError(f"parameter: {exc}") from None
-        reason = check_values(values)
+        # The robot first: the joint_limits.* parameters apply over its robot.yaml's limits.
+        self.robot, self.map, self._map_path = self._load(values["robot_config"], values["map_file"])
+        self._robot_limits = self.robot.config.motion_limits
+        reason = check_values(values, self._robot_limits)
         if reason:
             raise StartupError(f"bad parameters: {reason}")
-        self._values, self.settings = values, settings_from(values)
-        self.robot, self.map, self._map_path = self._load(self.settings)
+        self._values, self.settings = values, settings_from(values, self._robot_limits)
         self.planner = RedundancyPlanner(self.robot, self.map, self.settings.planner)
         self.tracker = Tracker(self.robot)
 
@@ -125,7 +134,7 @@ class PlannerNode(Node):
         self._worker.start()
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
-        self._setup = SetupWatch(self, PARAMETERS)
+        self._setup = SetupWatch(self, DECLARED)
         self.create_timer(1.0, self._diagnose)
         self._warm_up()
         self.get_logger().info(f"ready: r = {self.robot.redundancy}, map {self._map_path}, variant "
@@ -141,18 +150,18 @@ class PlannerNode(Node):
         motion_for_plan(self.planner, self.planner.plan(path, start), start, self.settings.motion)
 
     @staticmethod
-    def _load(settings: PlannerNodeSettings) -> tuple[Robot, object, str]:
-        robot_yaml = settings.robot_config or str(default_robot_yaml())
+    def _load(robot_config: str, map_file: str) -> tuple[Robot, object, str]:
+        robot_yaml = robot_config or str(default_robot_yaml())
         try:
             robot = Robot.from_yaml(robot_yaml)
-            map_file = settings.map_file or str(default_map(robot.redundancy))
+            map_file = map_file or str(default_map(robot.redundancy))
             return robot, load_map(map_file, robot, robot_yaml=robot_yaml), map_file
         except ValueError as exc:
             raise StartupError(str(exc)) from None
 
     def _validate_parameters(self, params) -> SetParametersResult:
         """Refuse a change that would make an invalid planner (no side effects here)."""
-        reason = check_values({**self._values, **{p.name: p.value for p in params}})
+        reason = check_values({**self._values, **{p.name: p.value for p in params}}, self._robot_limits)
         if reason:
             self.get_logger().warning(f"parameter change refused: {reason}")
             refused = protocol.Outcome.REFUSED
@@ -163,7 +172,7 @@ class PlannerNode(Node):
     def _apply_parameters(self, params) -> None:
         with self._cond:                          # swap between plans, never during one
             self._values = {**self._values, **{p.name: p.value for p in params}}
-            self.settings = settings_from(self._values)
+            self.settings = settings_from(self._values, self._robot_limits)
             if self.settings.planner != self.planner.settings:
                 self.planner = RedundancyPlanner(self.robot, self.map, self.settings.planner,
                                                  coverer=self.planner.coverer)
@@ -387,7 +396,7 @@ class PlannerNode(Node):
 
 
 HELP = help_text("planner_node", "Plans the redundant actuators q_r of the 3(P)RRR for each path (Niemann et al., "
-                 "AIM 2013) and sends the joint trajectory to the controller.", PARAMETERS, TOPICS)
+                 "AIM 2013) and sends the joint trajectory to the controller.", DECLARED, TOPICS)
 
 
 def main(args=None) -> int:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
+from prrr_planner.core.kinematics.limits import JOINT_NAMES, KINDS, JointLimits, parse_joint_limits
 from prrr_planner.core.motion import MotionSettings
 from prrr_planner.core.planner import PlannerSettings
 from prrr_planner.nodes.common import Param, settings_fields
@@ -60,6 +61,24 @@ PARAMETERS = {
     "robot_id": Param("", "this robot's name in diagnostics (hardware_id); '' = the namespace, or 'prrr'",
                       read_only=True, to="robot_id"),
 }
+
+def _limit_parameters() -> dict[str, Param]:
+    """``joint_limits.<joint>.<key>`` for the six joints: unset = robot.yaml's ``joint_limits`` value."""
+    out = {}
+    for joint in JOINT_NAMES:
+        unit = "m" if joint.startswith("prismatic") else "rad"
+        for kind, power in zip(KINDS, ("/s", "/s^2", "/s^3")):
+            out[f"joint_limits.{joint}.has_{kind}_limits"] = Param(
+                None, f"true/false: {joint} has a {kind} limit; unset = robot.yaml's")
+            out[f"joint_limits.{joint}.max_{kind}"] = Param(
+                None, f"{kind} limit of {joint} [{unit}{power}], > 0; unset = robot.yaml's")
+    return out
+
+
+# Optional: unset unless a params file or a parameter change gives them, so config/planner.yaml (which
+# holds every value of PARAMETERS) lists them only as commented examples.
+LIMIT_PARAMETERS = _limit_parameters()
+DECLARED = {**PARAMETERS, **LIMIT_PARAMETERS}
 TOPICS = [("in", "~/path", "nav_msgs/Path"), ("out", "~/redundant_actuators", "sensor_msgs/JointState"),
           ("out", "<controller_name>/joint_trajectory", "trajectory_msgs/JointTrajectory"),
           ("out", "~/markers", "visualization_msgs/MarkerArray"),
@@ -101,11 +120,31 @@ class PlannerNodeSettings:
         return round(self.takeover_lead * 1e9)
 
 
-def settings_from(values: dict) -> PlannerNodeSettings:
-    """The settings of parameter ``values`` (by name); ValueError or TypeError when they are invalid."""
+def joint_limits_from(values: dict, robot_limits: JointLimits | None) -> JointLimits | None:
+    """The joint limits: the robot's with the ``joint_limits.*`` parameters that are set on top; None if none is.
+
+    ValueError (one line per problem, naming the parameter) when the result is not valid limits.
+    """
+    overrides = {name: values[name] for name in LIMIT_PARAMETERS if values.get(name) is not None}
+    if not overrides:
+        return None                              # the robot's own (MotionSettings.joint_limits = None)
+    base = None if robot_limits is None else robot_limits.to_mapping()
+    names = JOINT_NAMES if robot_limits is None else robot_limits.joint_names
+    try:
+        return parse_joint_limits(base, names, overrides=overrides)
+    except ValueError as exc:                    # "N bad joint limit(s):\n  override joint_limits.x: ..."
+        lines = str(exc).splitlines()[1:]
+        raise ValueError("; ".join(line.strip().removeprefix("override ") for line in lines)) from None
+
+
+def settings_from(values: dict, robot_limits: JointLimits | None = None) -> PlannerNodeSettings:
+    """The settings of parameter ``values`` (by name) over the robot's joint limits ``robot_limits``.
+
+    ValueError or TypeError when they are invalid.
+    """
     groups = settings_fields(PARAMETERS, values)
-    return PlannerNodeSettings(planner=PlannerSettings(**groups.pop("planner")),
-                               motion=MotionSettings(**groups.pop("motion")), **groups.pop(""))
+    motion = MotionSettings(**groups.pop("motion"), joint_limits=joint_limits_from(values, robot_limits))
+    return PlannerNodeSettings(planner=PlannerSettings(**groups.pop("planner")), motion=motion, **groups.pop(""))
 
 
 def _field_names() -> dict[str, str]:
@@ -128,10 +167,10 @@ def in_parameter_names(reason: str) -> str:
                   lambda m: FIELD_PARAMETERS[m.group(1)], reason)
 
 
-def check_values(values: dict) -> str:
+def check_values(values: dict, robot_limits: JointLimits | None = None) -> str:
     """'' if the parameter values make valid settings, else the reason (naming the parameters)."""
     try:
-        settings_from(values)
+        settings_from(values, robot_limits)
     except (ValueError, TypeError) as exc:
         return in_parameter_names(str(exc))
     return ""
