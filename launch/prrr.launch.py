@@ -10,16 +10,26 @@ in the same namespace; set ``controller_name`` in a copy of ``config/planner.yam
 then the planner also gets ``confirm_with_controller: false``. ``variant`` and ``map_file`` override the
 params file only when given: their default '' keeps the params file's value, so an edited params file is
 never silently overridden by a launch default.
+
+A ``params_file`` that is missing or unreadable stops the launch before any node starts (launch_ros
+would only warn and start the nodes on their defaults); if either node exits with an error (it refused
+its configuration, or crashed), the whole launch ends. ``log_level`` sets this package's node loggers
+only (``--log-level <namespace>.<node>:=<level>``), not rcl's and the middleware's.
 """
 
+import os
+
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, RegisterEventHandler, Shutdown
 from launch.conditions import IfCondition
+from launch.event_handlers import OnProcessExit
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
+from launch_ros.utilities import make_namespace_absolute, prefix_namespace
 
 PACKAGE = "prrr_planner"
+SHIPPED = f"the shipped planner.yaml in share/{PACKAGE}/config"
 
 # (name, default, description); the default of params_file is a substitution, resolved at launch time.
 ARGUMENTS = (
@@ -30,7 +40,7 @@ ARGUMENTS = (
     ("map_file", "", "radius map .npz ('' = the params file's value; '' there = the shipped map for the robot's r)"),
     ("start_controller", "true",
      "start the simulated controller; false to run next to a real ros2_control joint_trajectory_controller"),
-    ("log_level", "info", "log level of both nodes: debug, info, warn, error or fatal"),
+    ("log_level", "info", "log level of both nodes' loggers (not rcl's): debug, info, warn, error or fatal"),
 )
 
 
@@ -43,18 +53,51 @@ def _overrides(context):
     return [overrides] if overrides else []
 
 
+def params_file_problem(path: str) -> str:
+    """Why ``params_file:=path`` cannot be read, in one line; '' if it can."""
+    if not os.path.exists(path):
+        return f"params_file:={path}: no such file; give an existing one, e.g. {SHIPPED}"
+    if not os.path.isfile(path):
+        return f"params_file:={path}: not a file; give a params file (YAML), e.g. {SHIPPED}"
+    try:
+        with open(path, "rb"):
+            pass
+    except OSError as exc:
+        return f"params_file:={path}: cannot read it ({exc.strerror}); check its permissions"
+    return ""
+
+
+def logger_name(context, namespace: str, name: str) -> str:
+    """The rcl logger of node ``name`` in ``namespace`` (inside any PushRosNamespace): ``robot1.prrr_planner``."""
+    full = make_namespace_absolute(prefix_namespace(context.launch_configurations.get("ros_namespace"), namespace))
+    return ".".join([*(part for part in full.split("/") if part), name])
+
+
+def _stop_on_error(event, context):
+    """End the launch when a node exits with an error (not when the launch itself stops it)."""
+    if event.returncode == 0 or context.is_shutdown:
+        return None
+    return [Shutdown(reason=f"{event.action.name} exited with code {event.returncode}")]
+
+
 def _nodes(context):
-    namespace = LaunchConfiguration("namespace")
-    params_file = LaunchConfiguration("params_file")
-    log_level = ["--log-level", LaunchConfiguration("log_level")]
-    return [
-        Node(package=PACKAGE, executable="planner_node", name="prrr_planner", namespace=namespace,
-             parameters=[params_file, *_overrides(context)], ros_arguments=log_level, output="screen",
-             emulate_tty=True),
-        Node(package=PACKAGE, executable="controller_node", name="prrr_controller", namespace=namespace,
-             parameters=[params_file], ros_arguments=log_level, output="screen", emulate_tty=True,
-             condition=IfCondition(LaunchConfiguration("start_controller"))),
-    ]
+    params_file = LaunchConfiguration("params_file").perform(context)
+    problem = params_file_problem(params_file)
+    if problem:
+        raise ValueError(problem)            # launch prints it as one line and exits 1, starting nothing
+    namespace = LaunchConfiguration("namespace").perform(context)
+    level = LaunchConfiguration("log_level").perform(context)
+    planner = Node(package=PACKAGE, executable="planner_node", name="prrr_planner", namespace=namespace,
+                   parameters=[params_file, *_overrides(context)], output="screen", emulate_tty=True,
+                   ros_arguments=["--log-level", f"{logger_name(context, namespace, 'prrr_planner')}:={level}"])
+    controller = Node(package=PACKAGE, executable="controller_node", name="prrr_controller", namespace=namespace,
+                      parameters=[params_file], output="screen", emulate_tty=True,
+                      ros_arguments=["--log-level", f"{logger_name(context, namespace, 'prrr_controller')}:={level}"],
+                      condition=IfCondition(LaunchConfiguration("start_controller")))
+    actions = []
+    for node in (planner, controller):
+        actions += [node, RegisterEventHandler(OnProcessExit(target_action=node, on_exit=_stop_on_error))]
+    return actions
 
 
 def generate_launch_description():

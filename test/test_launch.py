@@ -150,15 +150,24 @@ def _launch(name: str, **arguments):
 
     Returns the Node actions that would start, in order, with their substitutions done, and the context.
     """
+    nodes, _, context = _visit(name, **arguments)
+    return nodes, context
+
+
+def _visit(name: str, **arguments):
+    """As :func:`_launch`, and the event handlers the launch registers (RegisterEventHandler actions)."""
     pytest.importorskip("launch_ros", reason=NEEDS_LAUNCH)
     from launch import LaunchContext
+    from launch.actions import RegisterEventHandler
     from launch_ros.actions import Node
 
     context = LaunchContext()
     context.launch_configurations.update(arguments)
-    nodes = []
+    nodes, handlers = [], []
 
     def visit(entity):
+        if isinstance(entity, RegisterEventHandler):
+            handlers.append(entity.event_handler)
         if isinstance(entity, Node):
             if entity.condition is None or entity.condition.evaluate(context):
                 entity._perform_substitutions(context)   # what Node.execute does before it builds the command
@@ -168,7 +177,7 @@ def _launch(name: str, **arguments):
             visit(sub)
 
     visit(_load(name).generate_launch_description())
-    return nodes, context
+    return nodes, handlers, context
 
 
 def _command(node, context) -> list[str]:
@@ -230,9 +239,10 @@ def test_prrr_launch_defaults_start_planner_and_controller_at_the_root():
         ("prrr_planner", "planner_node", "/", "/prrr_planner"),
         ("prrr_planner", "controller_node", "/", "/prrr_controller"),
     ]
-    for node in nodes:
+    for node, name in zip(nodes, ("prrr_planner", "prrr_controller")):
         command = _command(node, context)
-        assert command[command.index("--log-level") + 1] == "info"
+        # The package's loggers only, not rcl's and the middleware's (a global --log-level debug).
+        assert command[command.index("--log-level") + 1] == f"{name}:=info"
         assert "__ns:=/" in command
         # The params file alone: variant and map_file left at '' override nothing in it.
         assert _params_files(node, context) == [Path(PARAMS)]
@@ -244,7 +254,7 @@ def test_prrr_launch_arguments_reach_the_nodes():
     assert [_summary(n, context) for n in nodes] == [("prrr_planner", "planner_node", "/robot7",
                                                        "/robot7/prrr_planner")]
     command = _command(nodes[0], context)
-    assert command[command.index("--log-level") + 1] == "debug"
+    assert command[command.index("--log-level") + 1] == "robot7.prrr_planner:=debug"
     assert "__ns:=/robot7" in command and "__node:=prrr_planner" in command
     files = _params_files(nodes[0], context)
     assert files[0] == Path(PARAMS) and len(files) == 2
@@ -271,9 +281,9 @@ def test_multi_robot_launch_forwards_its_arguments():
     nodes, context = _launch("multi_robot.launch.py", params_file=PARAMS, robots="3", start_controller="false",
                              log_level="warn", map_file="/tmp/some_map.npz")
     assert [_summary(n, context)[1:3] for n in nodes] == [("planner_node", f"/robot{i}") for i in (1, 2, 3)]
-    for node in nodes:
+    for i, node in enumerate(nodes, start=1):
         command = _command(node, context)
-        assert command[command.index("--log-level") + 1] == "warn"
+        assert command[command.index("--log-level") + 1] == f"robot{i}.prrr_planner:=warn"
         files = _params_files(node, context)
         assert files[0] == Path(PARAMS)
         (values,) = (v["ros__parameters"] for v in yaml.safe_load(files[1].read_text()).values())
@@ -284,3 +294,28 @@ def test_multi_robot_launch_forwards_its_arguments():
 def test_multi_robot_launch_refuses_a_bad_robot_count(robots):
     with pytest.raises(ValueError, match="positive integer"):
         _launch("multi_robot.launch.py", params_file=PARAMS, robots=robots)
+
+
+@pytest.mark.parametrize("launch_file", ["prrr.launch.py", "multi_robot.launch.py"])
+def test_a_missing_or_unreadable_params_file_stops_the_launch(launch_file, tmp_path):
+    """launch_ros alone would warn and start the nodes on their defaults; this stops before any node starts."""
+    with pytest.raises(ValueError, match=r"params_file:=.*edited\.yml: no such file"):
+        _launch(launch_file, params_file=str(tmp_path / "edited.yml"))
+    with pytest.raises(ValueError, match="not a file"):
+        _launch(launch_file, params_file=str(tmp_path))
+
+
+def test_the_launch_ends_when_a_node_exits_with_an_error():
+    pytest.importorskip("launch_ros", reason=NEEDS_LAUNCH)
+    from launch.actions import Shutdown
+    from launch.events.process import ProcessExited
+
+    nodes, handlers, context = _visit("prrr.launch.py", params_file=PARAMS)
+    assert len(handlers) == len(nodes) == 2
+    for node in nodes:
+        failed, clean = (ProcessExited(action=node, name=node.node_name, cmd=["x"], cwd=None, env=None, pid=1,
+                                       returncode=code) for code in (2, 0))
+        (handler,) = [h for h in handlers if h.matches(failed)]
+        actions = handler.handle(failed, context)
+        assert any(isinstance(a, Shutdown) for a in actions), actions
+        assert not handler.handle(clean, context)     # a clean stop ends only that node

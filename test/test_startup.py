@@ -239,3 +239,39 @@ def test_a_bad_joint_limit_is_refused_at_start_and_at_runtime(tmp_path, domain_i
         node.destroy_node()
         rclpy.try_shutdown(context=context)
         assert _stop(proc) == 0, log_path.read_text()
+
+
+def test_the_rviz_config_matches_the_durability_of_every_topic_it_shows(tmp_path, domain_id):
+    """Each display of config/prrr.rviz asks for the durability its publisher offers (a late RViz sees it)."""
+    import yaml
+    from conftest import ROOT
+    from rclpy.context import Context
+    from rclpy.node import Node
+    from rclpy.qos import DurabilityPolicy
+
+    rviz = yaml.safe_load((ROOT / "config" / "prrr.rviz").read_text())
+    shown = {d["Topic"]["Value"]: d["Topic"]["Durability Policy"]
+             for d in rviz["Visualization Manager"]["Displays"] if "Topic" in d}
+    assert set(shown) == {"/prrr_planner/markers", "/prrr_controller/robot_markers"}
+    names = {DurabilityPolicy.TRANSIENT_LOCAL: "Transient Local", DurabilityPolicy.VOLATILE: "Volatile"}
+    procs, logs = [], []
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    node = Node("prrr_rviz_test", context=context)
+    try:
+        for module in ("planner_node", "controller_node"):
+            logs.append(tmp_path / f"{module}.log")
+            with logs[-1].open("w") as log:
+                procs.append(_start(module, ["-p", "frame_id:=prrr_base"], domain_id, log))
+        for topic, durability in shown.items():
+            deadline = time.monotonic() + 120.0
+            while not node.get_publishers_info_by_topic(topic) and time.monotonic() < deadline:
+                assert all(p.poll() is None for p in procs), [path.read_text() for path in logs]
+                time.sleep(0.2)
+            (info,) = node.get_publishers_info_by_topic(topic)
+            assert names[info.qos_profile.durability] == durability, topic
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        for proc in procs:
+            _stop(proc)
