@@ -26,7 +26,7 @@ ARGUMENTS = (
     ("variant", "", "planner variant u/s, c/s, u/m or c/m ('' = the params file's value, c/m in the shipped one)"),
     ("map_file", "", "radius map .npz ('' = the params file's value)"),
     ("start_controller", "true", "start a simulated controller per robot"),
-    ("log_level", "info", "log level of all nodes"),
+    ("log_level", "info", "log level of every node's logger (not rcl's): debug, info, warn, error or fatal"),
 )
 FORWARDED = ("params_file", "variant", "map_file", "start_controller", "log_level")
 
