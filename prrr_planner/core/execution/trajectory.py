@@ -17,6 +17,7 @@ from functools import cached_property
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline, make_interp_spline
 
+from .. import jit
 from ..kinematics.angles import wrap_angle
 from ..kinematics.limits import JointLimits
 from ..kinematics.robot import Robot
@@ -216,22 +217,35 @@ def timed_pieces(q: np.ndarray, c: np.ndarray, limits: JointLimits, cartesian_sp
     return tuple(np.concatenate(parts) for parts in zip(*out))
 
 
-def waypoint_poses(robot: Robot, positions: np.ndarray, source: np.ndarray, poses: np.ndarray) -> np.ndarray:
+def waypoint_poses(robot: Robot, positions: np.ndarray, source: np.ndarray, poses: np.ndarray,
+                   compiled: bool | None = None) -> np.ndarray:
     """Platform poses (M, 3) of timed waypoints: the known pose where ``source`` >= 0, else by FK.
 
     An inserted waypoint lies on the joint spline between two known ones; Newton from the pose of the
-    known waypoint before it (one batch for all) finds its pose on the same assembly. NaN where that
-    does not converge.
+    waypoint before it finds its pose on the same assembly (compiled: each run of inserted waypoints from
+    the known one before it; numpy: one batch from the known one before each). NaN where that does not
+    converge.
     """
     out = np.full((len(positions), 3), np.nan)
     known = source >= 0
     out[known] = poses[source[known]]
     missing = np.flatnonzero(~known)
-    if len(missing):
-        before = np.maximum.accumulate(np.where(known, np.arange(len(known)), 0))[missing]
-        guess = np.where(known[before][:, None], out[before], poses[0])
-        fk = robot.forward_kinematics_batch(positions[missing, 3:], positions[missing, :3], guess)
-        out[missing] = np.where(fk.converged[:, None], fk.poses, np.nan)
+    if not len(missing):
+        return out
+    if jit.use_compiled(compiled):
+        from ..kinematics.geometry import kernel_geometry
+        from .motion_check_compiled import _assemble_kernel
+        geo, q = kernel_geometry(robot), np.ascontiguousarray(positions, dtype=np.float64)
+        runs = np.split(missing, np.flatnonzero(np.diff(missing) > 1) + 1)
+        for run in runs:
+            x0 = out[run[0] - 1] if run[0] > 0 else poses[0]
+            _assemble_kernel(q[run[0]:run[-1] + 1], float(x0[0]), float(x0[1]), float(x0[2]), geo,
+                             out[run[0]:run[-1] + 1])
+        return out
+    before = np.maximum.accumulate(np.where(known, np.arange(len(known)), 0))[missing]
+    guess = np.where(known[before][:, None], out[before], poses[0])
+    fk = robot.forward_kinematics_batch(positions[missing, 3:], positions[missing, :3], guess)
+    out[missing] = np.where(fk.converged[:, None], fk.poses, np.nan)
     return out
 
 
@@ -343,7 +357,7 @@ def _timed_motion(robot: Robot, poses, positions, k: int, limits: JointLimits, s
     times, q, v, a, src = (np.concatenate(x) for x in zip(*out))
     if len(parts) == 1:
         n_reconf = len(times) if parts[0][4][-1] == k else 1
-    return times, q, v, a, waypoint_poses(robot, q, src, poses), n_reconf
+    return times, q, v, a, waypoint_poses(robot, q, src, poses, compiled), n_reconf
 
 
 def _after_stop(stop, times, q, v, a, poses, n_reconf) -> tuple:
