@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -49,3 +50,12 @@ def random_feasible(robot: Robot, rng: np.random.Generator, n: int, *, min_dexte
         poses.append(p[ok])
         lams.append(lam[ok])
     return np.concatenate(poses)[:n], np.concatenate(lams)[:n]
+
+
+@pytest.fixture(scope="module")
+def domain_id() -> int:
+    """A distinct DDS domain per test run (scripts/test.sh sets one); the nodes started by a test inherit it."""
+    value = os.environ.get("ROS_DOMAIN_ID") or str(int(time.time() * 1000) % 90 + 5)
+    os.environ["ROS_DOMAIN_ID"] = value
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    return int(value)

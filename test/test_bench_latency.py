@@ -8,7 +8,6 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import time
 
 import pytest
 
@@ -20,14 +19,6 @@ from prrr_planner.nodes.cdr import decode_trajectory_arrays, encode_path  # noqa
 from prrr_planner.tools import echo_node  # noqa: E402
 from prrr_planner.tools.bench_latency import LeanClient, wait_ready  # noqa: E402
 from prrr_planner.tools.paths import circle  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def domain_id():
-    value = os.environ.get("ROS_DOMAIN_ID") or str(int(time.time() * 1000) % 90 + 5)
-    os.environ["ROS_DOMAIN_ID"] = value
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    return int(value)
 
 
 def echo(domain_id, tmp_path, namespace, answer=None):

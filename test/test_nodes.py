@@ -7,7 +7,6 @@ the tests (test/independent.py).
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
@@ -42,14 +41,6 @@ JOINTS = ["prismatic_1", "prismatic_2", "prismatic_3", "revolute_1", "revolute_2
 ROBOT = Robot.from_yaml(ROBOT_YAML)
 NS = 1_000_000_000
 
-
-@pytest.fixture(scope="module")
-def domain_id():
-    # A distinct domain per test run (scripts/test.sh sets one); the nodes inherit it.
-    value = os.environ.get("ROS_DOMAIN_ID") or str(int(time.time() * 1000) % 90 + 5)
-    os.environ["ROS_DOMAIN_ID"] = value
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    return int(value)
 
 
 @pytest.fixture(scope="module")

@@ -5,7 +5,6 @@ Each refusal is one line and exit code 2, never a traceback (nodes/spin.py).
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 import time
@@ -19,14 +18,6 @@ pytestmark = pytest.mark.ros
 rclpy = pytest.importorskip("rclpy", reason="ROS 2 Jazzy (rclpy) is not installed")
 
 from prrr_planner.nodes.client import ros_environment  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def domain_id():
-    value = os.environ.get("ROS_DOMAIN_ID") or str(int(time.time() * 1000) % 90 + 5)
-    os.environ["ROS_DOMAIN_ID"] = value
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    return int(value)
 
 
 def start_up(module: str, args: list[str], domain_id: int, timeout: float = 120.0) -> tuple[int, str]:
