@@ -48,13 +48,7 @@ def peak_shares(trajectory, limits: JointLimits, compiled: bool) -> np.ndarray:
     :func:`~prrr_planner.core.execution.limit_check.limit_ratios`; ``compiled`` takes its peaks from the
     numba twin (the numpy reference costs milliseconds on every ok answer).
     """
-    if not compiled:
-        return limit_ratios(trajectory, limits).max(axis=1)[:2]
-    from prrr_planner.core.execution.timing_compiled import segment_peaks
-    peaks = segment_peaks(trajectory.times, trajectory.positions, trajectory.velocities,
-                          trajectory.accelerations).max(axis=1)[:2]
-    tops = np.vstack([limits.max_velocity, limits.max_acceleration])
-    return np.where(np.isfinite(tops), peaks / tops, 0.0).max(axis=1)
+    return limit_ratios(trajectory, limits, compiled)[:2].max(axis=1)
 
 
 def ok_figures(job: PathJob, marks: list[float], motion: Motion, start_ns: int, shares) -> dict:

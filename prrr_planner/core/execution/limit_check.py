@@ -22,11 +22,24 @@ _UNITS = {"velocity": ("m/s", "rad/s"), "acceleration": ("m/s^2", "rad/s^2"), "j
 def _peaks(times, q, vel, acc, compiled: bool | None) -> np.ndarray:
     """Exact peaks (3, N-1, 6): the compiled twin when numba is available, else the numpy reference."""
     if jit.use_compiled(compiled):
-        from . import timing_compiled
+        from . import timing_quintic_compiled
         c = np.ascontiguousarray
-        return timing_compiled.segment_peaks(c(times, dtype=np.float64), c(q, dtype=np.float64),
-                                             c(vel, dtype=np.float64), c(acc, dtype=np.float64))
+        return timing_quintic_compiled.segment_peaks(c(times, dtype=np.float64), c(q, dtype=np.float64),
+                                                     c(vel, dtype=np.float64), c(acc, dtype=np.float64))
     return segment_peaks(times, q, vel, acc)
+
+
+def peak_ratios(times, q, vel, acc, limits: JointLimits, compiled: bool | None = None) -> np.ndarray:
+    """Largest |v| / v_max, |a| / a_max, |jerk| / j_max of each joint over quintic waypoints, (3, 6).
+
+    ``times`` (T,), ``q``, ``vel``, ``acc`` (T, 6) as a trajectory carries them; 0 where a joint has no
+    such limit.
+    """
+    if len(times) < 2:
+        return np.zeros((3, 6))
+    peaks = _peaks(times, q, vel, acc, compiled).max(axis=1)
+    tops = np.vstack([limits.max_velocity, limits.max_acceleration, limits.max_jerk])
+    return np.where(np.isfinite(tops), peaks / tops, 0.0)
 
 
 def limit_ratios(trajectory, limits: JointLimits, compiled: bool | None = None) -> np.ndarray:
@@ -35,12 +48,8 @@ def limit_ratios(trajectory, limits: JointLimits, compiled: bool | None = None) 
     0 where a joint has no such limit. Straight-line or cubic trajectories (no accelerations) are
     checked as the quintic with zero accelerations would not be: they are refused by the caller.
     """
-    times, q = trajectory.times, trajectory.positions
-    if len(times) < 2:
-        return np.zeros((3, 6))
-    peaks = _peaks(times, q, trajectory.velocities, trajectory.accelerations, compiled).max(axis=1)
-    tops = np.vstack([limits.max_velocity, limits.max_acceleration, limits.max_jerk])
-    return np.where(np.isfinite(tops), peaks / tops, 0.0)
+    return peak_ratios(trajectory.times, trajectory.positions, trajectory.velocities, trajectory.accelerations,
+                       limits, compiled)
 
 
 def limits_exceeded(trajectory, limits: JointLimits, compiled: bool | None = None) -> str:

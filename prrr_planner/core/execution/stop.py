@@ -17,7 +17,7 @@ import numpy as np
 
 from ..kinematics.limits import JointLimits
 from ..kinematics.robot import Robot
-from .timing import segment_peaks
+from .limit_check import peak_ratios
 
 _BISECTIONS = 24
 
@@ -44,25 +44,25 @@ class Stop:
     message: str
 
 
-def _ratio(D: float, q0, v0, a0, vmax, amax, jmax) -> float:
+def _ratio(D: float, q0, v0, a0, limits: JointLimits) -> float:
     q1 = q0 + 0.5 * v0 * D + a0 * (D * D / 12.0)
     zero = np.zeros_like(q0)
-    peaks = segment_peaks(np.array([0.0, D]), np.vstack([q0, q1]), np.vstack([v0, zero]), np.vstack([a0, zero]))
-    return float(max((peaks[0, 0] / vmax).max(), (peaks[1, 0] / amax).max(), (peaks[2, 0] / jmax).max()))
+    return float(peak_ratios(np.array([0.0, D]), np.vstack([q0, q1]), np.vstack([v0, zero]), np.vstack([a0, zero]),
+                             limits, compiled=False).max())
 
 
 def stop_duration(q0, v0, a0, limits: JointLimits) -> float:
     """The shortest D (s) whose stop quintic stays within ``limits`` (to 2⁻²⁴ of D)."""
-    vmax, amax, jmax = limits.max_velocity, limits.max_acceleration, limits.max_jerk
+    amax = limits.max_acceleration
     hi = max(1e-3, float(np.max(2.0 * np.abs(v0) / amax)), float(np.max(np.sqrt(np.abs(a0) * 6.0 / amax))))
-    while _ratio(hi, q0, v0, a0, vmax, amax, jmax) > 1.0:
+    while _ratio(hi, q0, v0, a0, limits) > 1.0:
         hi *= 2.0
         if hi > 60.0:
             raise ValueError("no stop within the joint limits (is the robot faster than its own velocity limit?)")
     lo = 0.0
     for _ in range(_BISECTIONS):
         mid = 0.5 * (lo + hi)
-        if _ratio(mid, q0, v0, a0, vmax, amax, jmax) > 1.0:
+        if _ratio(mid, q0, v0, a0, limits) > 1.0:
             lo = mid
         else:
             hi = mid
@@ -95,10 +95,8 @@ def _along(trajectory, t0: float, D: float) -> tuple[np.ndarray, ...]:
     return times, q, v, a
 
 
-def _along_ratio(trajectory, t0, D, vmax, amax, jmax) -> float:
-    times, q, v, a = _along(trajectory, t0, D)
-    peaks = segment_peaks(times, q, v, a).max(axis=1)
-    return float(max((peaks[0] / vmax).max(), (peaks[1] / amax).max(), (peaks[2] / jmax).max()))
+def _along_ratio(trajectory, t0, D, limits: JointLimits) -> float:
+    return float(peak_ratios(*_along(trajectory, t0, D), limits, compiled=False).max())
 
 
 def stop_along(robot: Robot, start, limits: JointLimits) -> Stop | None:
@@ -107,9 +105,8 @@ def stop_along(robot: Robot, start, limits: JointLimits) -> Stop | None:
     The velocity never exceeds the running motion's (τ' <= 1), so a robot moving at its limits can stop.
     """
     traj, t0 = start.running, float(start.running_t)
-    vmax, amax, jmax = limits.max_velocity, limits.max_acceleration, limits.max_jerk
-    D = max(2.0 * float(np.max(np.abs(start.velocities) / amax)), 0.02)
-    while _along_ratio(traj, t0, D, vmax, amax, jmax) > 1.0:
+    D = max(2.0 * float(np.max(np.abs(start.velocities) / limits.max_acceleration)), 0.02)
+    while _along_ratio(traj, t0, D, limits) > 1.0:
         D *= 1.5
         if D > 8.0:
             return None

@@ -401,10 +401,10 @@ def time_optimal(q, limits: JointLimits, *, s=None, max_path_speed=None, compile
 def warm_up() -> None:
     """Compile (first start) or load from the cache the timing kernels, with inputs of the real types."""
     from ..kinematics.limits import JOINT_NAMES, parse_joint_limits
-    from . import timing_compiled
+    from . import timing_quintic_compiled
     entry = {"max_velocity": 1.0, "max_acceleration": 1.0, "max_jerk": 10.0}
     limits = parse_joint_limits(dict.fromkeys(JOINT_NAMES, entry))
     q = np.outer(np.linspace(0.0, 0.05, 5), np.ones(6))
     for path in (q, q[:2]):
         timing = time_optimal(path, limits, compiled=True)
-        timing_compiled.segment_peaks(timing.times, timing.positions, timing.velocities, timing.accelerations)
+        timing_quintic_compiled.segment_peaks(timing.times, timing.positions, timing.velocities, timing.accelerations)
