@@ -16,8 +16,13 @@ The subscription callback only enqueues (every path DDS delivers is kept: KEEP_A
 plans the newest path and reports the others as superseded. A motion is published only if the core's
 invariant holds (``RedundancyPlanner.plan_motion``: safe along the whole continuous motion, ending at
 the path's last pose). It begins from the state the robot will have when it takes over: the planner
-keeps the timeline of the trajectories it sent and checks it against the controller's joint states;
-state older than ``max_state_age_s`` is never used.
+keeps the timeline of the trajectories it sent (what it commanded) and plans from it; the joint states
+are a plausibility check of it (``state_tolerance``, ``state_lag_ms``; none older than
+``max_state_age_s``). The trajectory begins with the continuation of the running motion, stamped
+``max_clock_offset_ms`` before it is sent (``core/execution/handover.py``), so a controller that replaces
+at receipt (Jazzy's joint_trajectory_controller) and one that keeps the old trajectory until the stamp
+execute the same motion. A path is ok only once the joint states show the robot on its motion after the
+take-over; ``<node>: execution`` then reports done or deviated.
 """
 
 from __future__ import annotations
@@ -32,11 +37,13 @@ from nav_msgs.msg import Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from prrr_planner.core.execution.tracker import JointReading, StateUnknown, Tracker
+from prrr_planner.core.execution.handover import HandOver, hand_over
+from prrr_planner.core.execution.tracker import JointReading, StateUnknown, Tracker, Verdict
 from prrr_planner.core.kinematics.robot import Robot
 from prrr_planner.core.maps.map_file import load_map
 from prrr_planner.core.motion import Motion, RobotState, motion_for_plan
@@ -57,6 +64,8 @@ from prrr_planner.nodes.common import (
     warm_up_kernels,
 )
 from prrr_planner.nodes.conversions import MessageError, poses_from_path_arrays, yaw_from_quaternion
+from prrr_planner.nodes.execution_watch import ExecutionWatch, Watched
+from prrr_planner.nodes.joint_state_inbox import JointStateInbox
 from prrr_planner.nodes.markers import plan_markers
 from prrr_planner.nodes.path_outcome import PathJob, job_values, ok_figures, peak_shares, plan_figures
 from prrr_planner.nodes.planner_settings import (
@@ -71,7 +80,8 @@ from prrr_planner.nodes.spin import run
 from prrr_planner.resources import default_map, default_robot_yaml
 
 __all__ = ["PARAMETERS", "TOPICS", "PlannerNode", "StartupError", "main"]
-MAX_ANSWERS = 256             # controller answers kept until the trajectory they answer asks for them
+MAX_ANSWERS = 256             # controller answers kept (evidence for the outcome of the trajectory they answer)
+WATCH_PERIOD_S = 0.1          # how often an execution being watched is looked at while no path comes
 
 
 class StartupError(RuntimeError):
@@ -103,7 +113,9 @@ class PlannerNode(Node):
             raise StartupError(f"bad parameters: {reason}")
         self._values, self.settings = values, settings_from(values, self._robot_limits)
         self.planner = RedundancyPlanner(self.robot, self.map, self.settings.planner)
-        self.tracker = Tracker(self.robot)
+        self.tracker = Tracker(self.robot, self.settings.state_check)
+        self.inbox = JointStateInbox(self.robot.config.joint_names, self._now_ns)
+        self.watch = ExecutionWatch(self.tracker, self.inbox, self._report_execution)
 
         controller = self.settings.controller_name
         self.diagnostics = Diagnostics(self, robot_id(self, self.settings.robot_id))
@@ -111,9 +123,10 @@ class PlannerNode(Node):
         self.pub_trajectory = self.create_publisher(JointTrajectory, f"{controller}/joint_trajectory", TRAJECTORIES)
         self.pub_markers = self.create_publisher(MarkerArray, "~/markers", LATCHED)
         self.sub_path = self.create_subscription(Path, "~/path", self._on_path, PATHS, raw=True)
-        self.sub_joints = self.create_subscription(JointState, "joint_states", self._on_joint_states, COMMANDS)
+        # Raw: 100 Hz of joint states and poses cost one append each; decoded only when needed.
+        self.sub_joints = self.create_subscription(JointState, "joint_states", self.inbox.put, COMMANDS, raw=True)
         self.sub_pose = self.create_subscription(PoseStamped, f"{controller}/end_effector_pose", self._on_pose,
-                                                 COMMANDS)
+                                                 COMMANDS, raw=True)
         # The controller's answers to our trajectories (accepted, and when it takes over; or refused).
         self._controller_status = protocol.status_name(f"{self.get_namespace().rstrip('/')}/{controller}",
                                                 protocol.EXECUTION_STATUS)
@@ -121,9 +134,8 @@ class PlannerNode(Node):
         self.sub_answers = self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics,
                                                     DIAGNOSTICS)
 
-        self._state = threading.Condition()      # the robot's last reported state and the controller's answers
-        self._joints = None                      # (JointReading without pose, received monotonic s)
-        self._pose = None                        # (3,) last reported platform pose
+        self._state = threading.Condition()      # the controller's answers
+        self._pose_bytes = None                  # the last reported platform pose (CDR), decoded when needed
         self._cond = threading.Condition()
         self._pending: list[PathJob] = []           # not yet planned, oldest first
         self._sequence = 0
@@ -173,31 +185,26 @@ class PlannerNode(Node):
         with self._cond:                          # swap between plans, never during one
             self._values = {**self._values, **{p.name: p.value for p in params}}
             self.settings = settings_from(self._values, self._robot_limits)
+            self.tracker.check = self.settings.state_check
             if self.settings.planner != self.planner.settings:
                 self.planner = RedundancyPlanner(self.robot, self.map, self.settings.planner,
                                                  coverer=self.planner.coverer)
 
     # -- inputs -----------------------------------------------------------------------------------
-    def _on_joint_states(self, msg: JointState) -> None:
-        names = list(msg.name)
-        wanted = self.robot.config.joint_names
-        if len(msg.position) != len(names) or not set(wanted) <= set(names):
-            return                                # someone else's joints
-        order = [names.index(n) for n in wanted]
-        pos = np.asarray(msg.position, dtype=np.float64)[order]
-        vel = (np.asarray(msg.velocity, dtype=np.float64)[order] if len(msg.velocity) == len(names)
-               else np.zeros(6))
-        if np.all(np.isfinite(pos)) and np.all(np.isfinite(vel)):
-            stamp = msg.header.stamp.sec * protocol.NS_PER_S + msg.header.stamp.nanosec
-            with self._state:
-                self._joints = (JointReading(stamp, pos, vel), time.monotonic())
-                self._state.notify_all()
+    def _on_pose(self, data: bytes) -> None:
+        self._pose_bytes = data
 
-    def _on_pose(self, msg: PoseStamped) -> None:
+    def _last_pose(self) -> np.ndarray | None:
+        """The controller's last reported platform pose (3,), or None (a start for FK at rest only)."""
+        data = self._pose_bytes
+        if data is None:
+            return None
+        try:
+            msg = deserialize_message(data, PoseStamped)
+        except Exception:                         # someone else's garbage on the topic: no guess, not fatal
+            return None
         pose = np.array([msg.pose.position.x, msg.pose.position.y, yaw_from_quaternion(msg.pose.orientation)])
-        if np.all(np.isfinite(pose)):
-            with self._state:
-                self._pose = pose
+        return pose if np.all(np.isfinite(pose)) else None
 
     def _on_diagnostics(self, arr: DiagnosticArray) -> None:
         """Keep the controller's answers; a status named like one that is malformed is ignored (one warning)."""
@@ -215,22 +222,28 @@ class PlannerNode(Node):
                         self._answers.pop(next(iter(self._answers)))
                     self._state.notify_all()
 
-    def _answer(self, key: str, timeout: float) -> protocol.Answer | None:
-        """The controller's answer to the trajectory stamped ``key``, or None after ``timeout`` s."""
-        with self._state:
-            self._state.wait_for(lambda: key in self._answers, timeout=timeout)
-            return self._answers.pop(key, None)
+    def _readings(self, settings: PlannerNodeSettings) -> list:
+        """The recent joint states (oldest first; the newest with the last pose), fresh and on a known clock.
 
-    def _reading(self, max_age: float) -> JointReading:
-        """The latest joint state, no older than ``max_age`` s (waits that long for one), with the last pose."""
-        with self._state:
-            fresh = self._state.wait_for(lambda: self._joints is not None
-                                         and time.monotonic() - self._joints[1] <= max_age, timeout=max_age)
-            if not fresh:
-                raise StateUnknown(f"no joint states on {self.sub_joints.topic_name} in the last {max_age:g} s "
-                                   "(max_state_age_s); is the controller running?")
-            reading = self._joints[0]
-            return JointReading(reading.stamp_ns, reading.positions, reading.velocities, self._pose)
+        Raises
+        ------
+        StateUnknown
+            None in the last ``max_state_age_s``, or their stamps off the planner's clock by more than
+            ``max_clock_offset_ms``.
+        """
+        readings = self.inbox.readings(settings.max_state_age)
+        if not readings:
+            raise StateUnknown(f"no joint states on {self.sub_joints.topic_name} in the last "
+                               f"{settings.max_state_age:g} s (max_state_age_s); is the controller running?")
+        offset = self.inbox.clock_offset_ns()
+        if offset is not None and abs(offset) > settings.max_clock_offset_ns:
+            side = "behind" if offset > 0 else "ahead of"
+            raise StateUnknown(f"the joint_states stamps are {abs(offset) / 1e6:.1f} ms {side} the planner's clock "
+                               f"(more than max_clock_offset_ms {settings.max_clock_offset * 1e3:g}): synchronize "
+                               "the clocks (or the joint states arrive that late)")
+        newest = readings[-1]
+        readings[-1] = JointReading(newest.stamp_ns, newest.positions, newest.velocities, self._last_pose())
+        return readings
 
     def _on_path(self, data: bytes) -> None:
         with self._cond:                          # only enqueue: the worker decodes and plans
@@ -243,20 +256,29 @@ class PlannerNode(Node):
         while True:
             with self._cond:
                 while not self._pending and self._running:
-                    self._cond.wait()
+                    if not self.watch.active:
+                        self._cond.wait()
+                    elif not self._cond.wait(timeout=WATCH_PERIOD_S):
+                        break                     # no path: look at the execution being watched
                 if not self._running:
                     return
                 batch, self._pending = self._pending, []
                 planner, settings = self.planner, self.settings
-                self._busy = True
+                self._busy = bool(batch)
             try:
+                if not batch:
+                    self.watch.look()
+                    continue
                 if len(batch) > 1:
                     self._supersede(batch[:-1], batch[-1].seq)
                 self._handle(batch[-1], planner, settings)
             except Exception as exc:             # never let one path take the node down
                 message = f"internal error {type(exc).__name__}: {exc}"
-                self.get_logger().error(f"path {batch[-1].seq}: {message}")
-                self._report(batch[-1], protocol.Outcome.ERROR, message, None)
+                if batch:
+                    self.get_logger().error(f"path {batch[-1].seq}: {message}")
+                    self._report(batch[-1], protocol.Outcome.ERROR, message, None)
+                else:
+                    self.get_logger().error(f"watching the execution: {message}", throttle_duration_sec=10.0)
             finally:
                 with self._cond:
                     self._busy = False
@@ -273,18 +295,20 @@ class PlannerNode(Node):
         self.get_logger().info(f"paths {older[0].seq}..{older[-1].seq} ({len(older)}) superseded by path {newest}")
 
     def _handle(self, job: PathJob, planner: RedundancyPlanner, settings: PlannerNodeSettings) -> None:
-        """Decode -> where the robot is (tracker) -> plan and motion -> publish -> the controller's answer."""
+        """Decode -> where the robot is (tracker) -> plan and motion -> publish -> confirmed from the joint states."""
         marks = [time.perf_counter()]
         try:
             poses = poses_from_path_arrays(decode_path(job.data), settings.frame_id)
             # Where the robot is now decides the side of the singularities the plan must stay on.
-            self.tracker.follow(self._reading(settings.max_state_age))
+            readings = self._readings(settings)
+            self.watch.look(readings[-1])         # a path given up on that runs after all is reported first
+            self.tracker.follow(readings)
             now = self.tracker.state_at(self._now_ns())
             marks.append(time.perf_counter())
-            plan, motion, start_ns = self._plan_motion(planner, poses, now, settings, marks)
-            self._publish(plan, motion, start_ns, settings)
+            plan, motion, handover = self._plan_motion(planner, poses, now, settings, marks)
+            self._publish(plan, handover, settings)
             marks.append(time.perf_counter())
-            self._confirm(start_ns, settings, plan)
+            self._confirm(job, handover, settings, plan)
             marks.append(time.perf_counter())
         except (MessageError, StateUnknown) as exc:
             self._report(job, protocol.Outcome.ERROR, str(exc), None)
@@ -296,61 +320,85 @@ class PlannerNode(Node):
         shares = peak_shares(motion.trajectory, planner.robot.config.motion_limits if limits is None else limits,
                              planner.compiled)
         self._report(job, protocol.Outcome.OK, motion.message, plan,
-                     extra=ok_figures(job, marks, motion, start_ns, shares))
+                     extra=ok_figures(job, marks, motion, handover.takeover_ns, shares))
         self.pub_markers.publish(plan_markers(self.robot, plan, self.map.delta, settings.frame_id,
                                               self.get_clock().now().to_msg()))
 
     def _plan_motion(self, planner: RedundancyPlanner, poses, now: RobotState, settings: PlannerNodeSettings,
-                     marks: list) -> tuple[Plan, Motion, int]:
-        """The plan from ``now``, and its checked motion from the state where it takes over (sent to the tracker)."""
+                     marks: list) -> tuple[Plan, Motion, HandOver]:
+        """The plan from ``now``, its checked motion from the take-over, and the hand-over sent to the tracker."""
         plan = planner.plan(poses, now)
         if not plan.success:
             raise _Refusal(plan.message, plan)
         marks.append(time.perf_counter())
-        # The take-over time comes after the plan, so only building and checking the trajectory, its
-        # delivery and the controller's validation have to fit into the lead.
-        start_ns = self._now_ns() + settings.takeover_lead_ns
+        # The take-over time comes after the plan, so only building and checking the trajectory and
+        # its delivery to the controller have to fit into the lead.
+        takeover_ns = self._now_ns() + settings.takeover_lead_ns
         try:
-            start = self.tracker.state_at(start_ns)
+            start = self.tracker.state_at(takeover_ns)
         except StateUnknown as exc:
             raise _Refusal(str(exc), plan) from None
         motion = motion_for_plan(planner, plan, start, settings.motion)
         if not motion.success:
             raise _Refusal(motion.message, plan)
-        left_ms = (start_ns - self._now_ns()) / 1e6
+        sent_ns = self._now_ns()
+        left_ms = (takeover_ns - sent_ns) / 1e6
         if left_ms < 0.2 * settings.takeover_lead * 1e3:
-            raise _Refusal(f"the motion was ready only {left_ms:.1f} ms before its take-over time; raise "
-                           "takeover_lead_ms", plan)
+            raise _Refusal(f"the motion was ready only {left_ms:.1f} ms before its take-over time, too late to "
+                           "arrive before it; raise takeover_lead_ms", plan)
+        # Stamped before it can arrive, on any controller clock within max_clock_offset_ms: the controller
+        # enters it mid-way, on the running motion's own continuation (no bridge).
+        handover = hand_over(self.robot, self.tracker.timeline, sent_ns - settings.max_clock_offset_ns, takeover_ns,
+                             motion.trajectory)
         # Only what can still be sampled (joint states up to max_state_age_s old) is kept.
-        self.tracker.send(start_ns, motion.trajectory, self._now_ns() - round(settings.max_state_age * 1e9))
+        self.watch.replaced()
+        self.tracker.send(handover.stamp_ns, takeover_ns, handover.trajectory,
+                          sent_ns - round(settings.max_state_age * 1e9))
         marks.append(time.perf_counter())
-        return plan, motion, start_ns
+        return plan, motion, handover
 
-    def _publish(self, plan: Plan, motion: Motion, start_ns: int, settings: PlannerNodeSettings) -> None:
-        cfg, traj = self.robot.config, motion.trajectory
+    def _publish(self, plan: Plan, handover: HandOver, settings: PlannerNodeSettings) -> None:
+        cfg, traj = self.robot.config, handover.trajectory
         free = [cfg.prismatic_joints[i] for i in self.robot.free_actuators]
         # Encoded with numpy and published as CDR bytes: building rclpy message objects costs far more.
         self.pub_actuators.publish(encode_joint_state(free, plan.q_r, None, settings.frame_id,
                                                       self.get_clock().now().to_msg()))
         self.pub_trajectory.publish(encode_joint_trajectory(cfg.joint_names, traj.times, traj.positions,
                                                             traj.velocities, settings.frame_id,
-                                                            stamp=divmod(start_ns, protocol.NS_PER_S),
+                                                            stamp=divmod(handover.stamp_ns, protocol.NS_PER_S),
                                                             accelerations=traj.accelerations))
 
-    def _confirm(self, start_ns: int, settings: PlannerNodeSettings, plan: Plan) -> None:
-        """Commit the sent trajectory once the controller accepts it; roll back if it refuses or never answers."""
-        if not settings.confirm_with_controller:
-            self.tracker.commit()
+    def _confirm(self, job: PathJob, handover: HandOver, settings: PlannerNodeSettings, plan: Plan) -> None:
+        """Ok only once the joint states show the robot on the new motion after its take-over (else _Refusal)."""
+        key = protocol.ns_key(handover.stamp_ns)
+        wait_s = (handover.takeover_ns - self._now_ns()) * 1e-9 + settings.confirm_timeout
+        sent = Watched(job.seq, key, handover.stamp_ns + round(handover.trajectory.duration * 1e9))
+        verdict = self.watch.confirm(sent, handover, wait_s, lambda: self._refusal(key) is not None)
+        if verdict is Verdict.TAKEN_OVER:
             return
-        answer = self._answer(protocol.ns_key(start_ns), timeout=settings.takeover_lead + 1.0)
-        if answer is None:                        # the joint states will tell which timeline it follows
-            self.tracker.roll_back(unanswered=True)
-            raise _Refusal("the controller did not answer the trajectory (is it running? next to a controller "
-                           "without diagnostics set confirm_with_controller:=false)", plan)
-        if not answer.accepted:
-            self.tracker.roll_back()
-            raise _Refusal(f"the controller refused the trajectory: {answer.message}", plan)
-        self.tracker.commit(answer.takes_over_ns)   # it may start late (it was at rest): follow its clock
+        refusal = self._refusal(key)
+        said = f"; the controller said it refused it: {refusal}" if refusal else ""
+        if verdict is Verdict.NOT_EXECUTED:
+            raise _Refusal(f"the robot did not take the trajectory over (its joint states follow the motion before "
+                           f"it){said}", plan)
+        if verdict is Verdict.DEVIATED:
+            raise _Refusal(f"after the take-over the joint states follow neither the new motion nor the one before "
+                           f"it (beyond state_tolerance){said}", plan)
+        raise _Refusal(f"no joint states after the trajectory's take-over within confirm_timeout_s "
+                       f"({settings.confirm_timeout:g} s): is the controller running?{said}", plan)
+
+    def _refusal(self, key: str) -> str | None:
+        """The controller's refusal of the trajectory stamped ``key``, if it said one (evidence only)."""
+        with self._state:
+            answer = self._answers.get(key)
+        return None if answer is None or answer.accepted else answer.message
+
+    def _report_execution(self, seq: int, execution: protocol.Execution, message: str, stamp_key: str) -> None:
+        """One finding of what the robot did with path ``seq``'s trajectory, on ``<node>: execution``."""
+        values = {protocol.PATH_SEQ: seq, protocol.EXECUTION: execution.value, protocol.TRAJECTORY_STAMP: stamp_key}
+        if execution.level != "ok":
+            self.get_logger().warning(f"path {seq}: {execution.value}: {message}")
+        self.diagnostics.report(protocol.EXECUTION_STATUS, execution.level, f"path {seq}: {message}", values)
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds

@@ -10,6 +10,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
+from prrr_planner.core.execution.state_check import StateCheck
 from prrr_planner.core.kinematics.limits import JOINT_NAMES, KINDS, JointLimits, parse_joint_limits
 from prrr_planner.core.motion import MotionSettings
 from prrr_planner.core.planner import PlannerSettings
@@ -47,10 +48,17 @@ PARAMETERS = {
                               10_000.0, to="takeover_lead", scale=MS),
     "max_state_age_s": Param(0.5, "joint states older than this are never used [s]", 0.01, 60.0,
                              to="max_state_age"),
-    "confirm_with_controller": Param(True, "report ok only once the controller's diagnostics accept the "
-                                           "trajectory; false next to a controller that publishes none "
-                                           "(ros2_control's joint_trajectory_controller)",
-                                     to="confirm_with_controller"),
+    "state_tolerance": Param(1e-3, "joint states may differ this much from the commanded motion (noise, an offset "
+                                   "at rest, a servo's steady error) [m, rad]", 1e-9, 1.0, to="state_tolerance"),
+    "state_lag_ms": Param(20.0, "joint states may trail the commanded motion this long (a servo's time constant up "
+                                "to about half of it, the broadcaster's cycle) [ms]", 0.0, 1_000.0, to="state_lag",
+                          scale=MS),
+    "max_clock_offset_ms": Param(20.0, "largest offset of the controller's clock (joint_states stamps) from the "
+                                       "planner's; trajectories are stamped this far before they are sent [ms]",
+                                 0.1, 1_000.0, to="max_clock_offset", scale=MS),
+    "confirm_timeout_s": Param(3.0, "a path is ok once the joint states show its motion taken over; without joint "
+                                    "states after its take-over for this long it is an error [s]", 0.05, 60.0,
+                               to="confirm_timeout"),
     "controller_name": Param("prrr_controller", "controller node name; trajectories go to "
                                                 "<name>/joint_trajectory (relative)", read_only=True,
                              to="controller_name"),
@@ -96,7 +104,10 @@ class PlannerNodeSettings:
     planner, motion : the core's settings of the plan and of the motion built from it.
     takeover_lead : s from the end of a plan to the take-over of its trajectory.
     max_state_age : s; older joint states are never used.
-    confirm_with_controller : report ok only once the controller accepted the trajectory.
+    state_tolerance, state_lag : joint states against the commanded motion (m, rad; s).
+    max_clock_offset : s; the controller's clock against the planner's; also how far before its
+        publication a trajectory is stamped.
+    confirm_timeout : s after the take-over without joint states until a path is an error.
     frame_id, controller_name, robot_config, map_file, robot_id : as the parameters of the same names.
     """
 
@@ -104,7 +115,10 @@ class PlannerNodeSettings:
     motion: MotionSettings
     takeover_lead: float
     max_state_age: float
-    confirm_with_controller: bool
+    state_tolerance: float
+    state_lag: float
+    max_clock_offset: float
+    confirm_timeout: float
     frame_id: str
     controller_name: str
     robot_config: str
@@ -118,6 +132,15 @@ class PlannerNodeSettings:
     @property
     def takeover_lead_ns(self) -> int:
         return round(self.takeover_lead * 1e9)
+
+    @property
+    def max_clock_offset_ns(self) -> int:
+        return round(self.max_clock_offset * 1e9)
+
+    @property
+    def state_check(self) -> StateCheck:
+        """The tracker's check of joint states against the commanded motion."""
+        return StateCheck(self.state_tolerance, round(self.state_lag * 1e9))
 
 
 def joint_limits_from(values: dict, robot_limits: JointLimits | None) -> JointLimits | None:

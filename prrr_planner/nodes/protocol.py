@@ -1,8 +1,9 @@
 """The nodes' protocol on /diagnostics: status names, value keys, stamp keys and outcomes, written once.
 
 The planner reports one status ``<planner>: path`` per path it received (its outcome) and a 1 Hz
-``<planner>: node``; the controller reports ``<controller>: execution``, among them its answer to each
-trajectory (accepted, with the time it takes over, or refused). Stamps travel as ``sec.nanosec`` text
+``<planner>: node``, and ``<planner>: execution`` with what the joint states show the robot did with each
+trajectory it sent (:class:`Execution`); the controller reports ``<controller>: execution``, among them its
+answer to each trajectory (accepted, with the time it takes over, or refused). Stamps travel as ``sec.nanosec`` text
 (nanoseconds zero-padded to 9 digits), so a value compares equal exactly when the stamps do.
 
 /diagnostics is shared by every node of a system, so what this module reads may come from anyone:
@@ -24,6 +25,9 @@ EXECUTION_STATUS = "execution"
 
 # Keys of the planner's outcome of a path.
 PATH_SEQ, PATH_STAMP, OUTCOME, REASON = "path_seq", "path_stamp", "status", "reason"
+# Keys of the planner's report of what the robot did with a path's trajectory (``<planner>: execution``).
+EXECUTION = "execution"
+
 # Keys of the controller's answer to a trajectory.
 ACCEPTED, REFUSED, TRAJECTORY_STAMP, TAKES_OVER_AT, STARTS_IN = (
     "accepted", "refused", "trajectory_stamp", "takes_over_at", "starts_in_s")
@@ -42,6 +46,21 @@ class Outcome(Enum):
     def level(self) -> str:
         """The diagnostic level the outcome is reported with."""
         return {"ok": "ok", "error": "error"}.get(self.value, "warn")
+
+
+class Execution(Enum):
+    """What the robot did with a path's trajectory, as the planner reads it from the joint states."""
+
+    TAKEN_OVER = "taken_over"            # they follow its motion after the take-over (the path is ok)
+    DONE = "done"                        # they reached its end
+    DEVIATED = "deviated"                # they left it beyond state_tolerance
+    NOT_EXECUTED = "not_executed"        # they follow the motion before it
+    UNCONFIRMED = "unconfirmed"          # no joint states after its take-over within confirm_timeout_s
+    RUNS_AFTER_ALL = "runs_after_all"    # one reported as an error that the joint states now show running
+
+    @property
+    def level(self) -> str:
+        return {"taken_over": "ok", "done": "ok", "runs_after_all": "warn"}.get(self.value, "error")
 
 
 def status_name(node: str, what: str) -> str:

@@ -1,80 +1,80 @@
 """What a planner knows of the motion its robot executes: the trajectories it sent, checked against joint states.
 
 A planner that sends a trajectory to a joint_trajectory_controller does not get the robot's future
-state back; it keeps the :class:`~prrr_planner.core.execution.timeline.Timeline` of what it sent (the
-controller executes the same timeline, sampled by the same code) and trusts it only while the
-controller's joint states agree with it. The :class:`Tracker` holds that timeline and answers
+state back; it keeps the :class:`~prrr_planner.core.execution.timeline.Timeline` of what it sent and
+plans from it, and uses the controller's joint states as a plausibility check of it
+(:mod:`~prrr_planner.core.execution.state_check`: within a tolerance, allowing for lag). The
+:class:`Tracker` holds that timeline and answers
 
-- :meth:`Tracker.follow`: which timeline the robot follows, given its latest joint state;
+- :meth:`Tracker.follow`: which timeline the robot follows, given its recent joint states;
 - :meth:`Tracker.state_at`: the robot's state on it at a take-over time (pose by forward kinematics);
-- :meth:`Tracker.send`, :meth:`Tracker.commit`, :meth:`Tracker.roll_back`: a trajectory sent, then
-  accepted (at the controller's take-over time), refused, or never answered.
+- :meth:`Tracker.send`, then :meth:`Tracker.verdict` (from the joint states after the take-over),
+  :meth:`Tracker.commit` or :meth:`Tracker.roll_back`: a trajectory sent, then seen executed, not
+  executed, or never seen either way.
 
 A robot that moves on a motion the tracker did not send is never guessed at: its state is unknown
-until it comes to rest. Times are integer nanoseconds (ROS time).
+until its positions come to rest. Times are integer nanoseconds (ROS time).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-
-import numpy as np
+from enum import Enum
 
 from ..kinematics.robot import Robot
 from .state import RobotState
+from .state_check import JointReading, StateCheck, at_rest, deviation
 from .timeline import Timeline
 from .trajectory import JointTrajectory
 
-MATCH_TOLERANCE = 1e-6       # m / rad: joint states against the timeline of the trajectories sent
-REST_SPEED = 1e-9            # m/s / rad/s: a robot slower than this is at rest
+__all__ = ["JointReading", "StateCheck", "StateUnknown", "Tracker", "Verdict"]
 
 
 class StateUnknown(ValueError):  # noqa: N818 - reads as the condition it reports
     """The robot's state cannot be known from what the tracker holds; the text says why."""
 
 
-@dataclass(frozen=True)
-class JointReading:
-    """A joint state the controller reported.
+class Verdict(Enum):
+    """What the joint states after a take-over say of the trajectory sent."""
 
-    Attributes
-    ----------
-    stamp_ns : the time it holds at, ns (ROS time).
-    positions, velocities : (6,) in ``RobotConfig.joint_names`` order (m, rad; m/s, rad/s).
-    pose : (3,) the last platform pose the controller reported, or None if it reports none.
-    """
-
-    stamp_ns: int
-    positions: np.ndarray
-    velocities: np.ndarray
-    pose: np.ndarray | None = None
+    TAKEN_OVER = "taken over"          # they follow the new motion (and not the one without it)
+    NOT_EXECUTED = "not executed"      # they follow the motion without it
+    DEVIATED = "deviated"              # they follow neither
 
 
 @dataclass(frozen=True)
 class _Sent:
-    """A trajectory sent and not yet answered: the timeline before it, and where it takes over."""
+    """A trajectory sent and not yet judged: the timeline before it, its stamp and take-over."""
 
     before: Timeline
-    start_ns: int
+    stamp_ns: int
+    takeover_ns: int
     trajectory: JointTrajectory
+
+    @property
+    def end_ns(self) -> int:
+        return self.stamp_ns + round(self.trajectory.duration * 1e9)
 
 
 class Tracker:
-    """The timeline of the trajectories a planner sent, matched against its robot's joint states.
+    """The timeline of the trajectories a planner sent, checked against its robot's joint states.
 
     Parameters
     ----------
     robot : the robot model (forward kinematics of the states sampled).
+    check : how far joint states may be from the commanded motion, and how rest is told.
 
     Notes
     -----
     Not thread-safe: one planning thread uses it.
     """
 
-    def __init__(self, robot: Robot):
+    def __init__(self, robot: Robot, check: StateCheck | None = None):
         self.robot = robot
+        self.check = StateCheck() if check is None else check
         self._timeline: Timeline | None = None        # what the robot follows, as far as the joint states tell
-        self._unconfirmed: Timeline | None = None     # the timeline with a trajectory the controller never answered
+        self._unconfirmed: Timeline | None = None     # with a trajectory never seen executed or not
+        self._unconfirmed_end_ns = 0
         self._hold_pose = robot.config.home_pose.copy()   # platform pose of the timeline's held state
         self._sent: _Sent | None = None
 
@@ -83,26 +83,31 @@ class Tracker:
         """The timeline the robot follows since the last :meth:`follow` (None before the first)."""
         return self._timeline
 
-    def follow(self, reading: JointReading) -> Timeline:
-        """The timeline the robot follows, checked against its latest joint state ``reading``.
+    def agrees(self, timeline: Timeline | None, reading: JointReading) -> bool:
+        """Whether ``reading`` lies on ``timeline`` within the check's tolerance (allowing for lag)."""
+        return timeline is not None and deviation(timeline, reading, self.check.lag_ns) <= self.check.tolerance
 
-        The timeline of the trajectories sent, if the joint state agrees with it (if the controller never
-        answered the last trajectory: whichever of the two timelines, without it or with it, the joint
-        state follows); else the joint state held, if the robot is at rest there.
+    def follow(self, readings) -> Timeline:
+        """The timeline the robot follows, checked against its recent joint states ``readings`` (oldest first).
+
+        The timeline of the trajectories sent, if the newest reading agrees with it (for a trajectory
+        never seen executed or not: whichever of the two timelines, without it or with it, it follows);
+        else the newest positions held, if the readings show the robot at rest there.
 
         Raises
         ------
         StateUnknown
             The robot moves on a motion this tracker did not send, or its joint state does not assemble.
         """
+        reading = readings[-1]
         for candidate in (self._timeline, self._unconfirmed):
-            if candidate is not None and np.abs(candidate.sample(reading.stamp_ns).positions
-                                                - reading.positions).max() <= MATCH_TOLERANCE:
+            if self.agrees(candidate, reading):
                 self._timeline, self._unconfirmed = candidate, None
                 return candidate
-        if np.abs(reading.velocities).max() > REST_SPEED:
+        if not at_rest(readings, self.check):
             raise StateUnknown("the robot is moving on a motion this planner did not send (its joint states differ "
-                               "from the trajectories sent); send the path again once it is at rest")
+                               "from the trajectories sent beyond state_tolerance); send the path again once it is "
+                               "at rest")
         pos = reading.positions
         fk = self.robot.forward_kinematics(pos[3:], pos[:3], self._hold_pose if reading.pose is None else reading.pose)
         if not fk.converged:
@@ -110,6 +115,11 @@ class Tracker:
         self._timeline, self._unconfirmed = Timeline(pos), None     # at rest: it stays there until commanded
         self._hold_pose = fk.pose
         return self._timeline
+
+    def unconfirmed_runs(self, reading: JointReading) -> bool:
+        """Whether ``reading`` shows the robot executing a trajectory never seen executed (and not the other)."""
+        return (self._unconfirmed is not None and reading.stamp_ns <= self._unconfirmed_end_ns
+                and self.agrees(self._unconfirmed, reading) and not self.agrees(self._timeline, reading))
 
     def state_at(self, at_ns: int) -> RobotState:
         """The robot's state at ``at_ns`` on the timeline it follows (pose by FK near its waypoint poses).
@@ -130,8 +140,8 @@ class Tracker:
         running = None if sample.segment is None or sample.finished else sample.segment.trajectory
         return RobotState(fk.pose, sample.positions, sample.velocities, sample.accelerations, running, sample.t)
 
-    def send(self, start_ns: int, trajectory: JointTrajectory, forget_before_ns: int) -> None:
-        """Record ``trajectory``, sent to take over at ``start_ns``, until it is committed or rolled back.
+    def send(self, stamp_ns: int, takeover_ns: int, trajectory: JointTrajectory, forget_before_ns: int) -> None:
+        """Record ``trajectory`` (time 0 at ``stamp_ns``; new from ``takeover_ns``) until it is judged.
 
         Segments that stopped running before ``forget_before_ns`` are dropped first (no joint state
         that old is ever matched).
@@ -139,28 +149,50 @@ class Tracker:
         if self._timeline is None:
             raise StateUnknown("the robot's state is not known yet (no joint state matched)")
         self._timeline.prune(forget_before_ns)
-        self._sent = _Sent(self._timeline.copy(), int(start_ns), trajectory)
-        self._timeline.switch(start_ns, trajectory)
+        self._sent = _Sent(self._timeline.copy(), int(stamp_ns), int(takeover_ns), trajectory)
+        self._timeline.switch(stamp_ns, trajectory)
 
-    def commit(self, takes_over_ns: int | None = None) -> None:
-        """The controller accepted the sent trajectory; it takes over at ``takes_over_ns`` (None: as sent).
+    def verdict(self, reading: JointReading, settle_ns: int | None = None) -> Verdict | None:
+        """What ``reading`` says of the trajectory sent, or None while it cannot tell yet.
 
-        A controller at rest may start it later than stamped (at once on receipt): then the timeline
-        follows the controller's clock.
+        Only a reading at least the lag after the take-over counts. One that agrees with both motions
+        (they have not parted yet) tells nothing, unless it is stamped at or after ``settle_ns`` (or the
+        lag after the new motion's end): then the robot has done what it was sent, within the
+        tolerance, so far.
         """
-        sent, self._sent = self._pending(), None
-        if takes_over_ns is not None and takes_over_ns != sent.start_ns:
-            self._timeline = sent.before.copy()
-            self._timeline.switch(takes_over_ns, sent.trajectory)
+        sent = self._pending()
+        if reading.stamp_ns < sent.takeover_ns + self.check.lag_ns:
+            return None
+        new, old = self.agrees(self._timeline, reading), self.agrees(sent.before, reading)
+        if new and not old:
+            return Verdict.TAKEN_OVER
+        if old and not new:
+            return Verdict.NOT_EXECUTED
+        if not new:
+            return Verdict.DEVIATED
+        end = sent.end_ns + self.check.lag_ns
+        settle = end if settle_ns is None else min(settle_ns, end)
+        return Verdict.TAKEN_OVER if reading.stamp_ns >= settle else None
+
+    def commit(self) -> None:
+        """The joint states show the sent trajectory executed: the timeline keeps it."""
+        self._pending()
+        self._sent = None
 
     def roll_back(self, unanswered: bool = False) -> None:
-        """The controller refused the sent trajectory, or (``unanswered``) never answered it.
+        """The joint states show the sent trajectory not executed, or (``unanswered``) never told either way.
 
         Unanswered, it may still run: the next :meth:`follow` picks whichever timeline, with it or
-        without it, the joint states follow.
+        without it, the joint states follow (and :meth:`unconfirmed_runs` tells when it runs).
         """
         sent, self._sent = self._pending(), None
         self._timeline, self._unconfirmed = sent.before, (self._timeline if unanswered else None)
+        self._unconfirmed_end_ns = sent.end_ns if unanswered else 0
+
+    @property
+    def sent(self) -> _Sent | None:
+        """The trajectory sent and not yet judged (None if none)."""
+        return self._sent
 
     def _pending(self) -> _Sent:
         if self._sent is None:

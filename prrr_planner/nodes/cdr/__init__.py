@@ -16,6 +16,7 @@ raise :class:`~prrr_planner.nodes.conversions.MessageError`, never anything else
 """
 
 from prrr_planner.nodes.cdr.base import ENCAPSULATION, header_stamp
+from prrr_planner.nodes.cdr.joint_state import JointStateArrays, decode_joint_state
 from prrr_planner.nodes.cdr.path import decode_path, encode_path
 from prrr_planner.nodes.cdr.trajectory import (
     decode_joint_trajectory,
@@ -24,5 +25,6 @@ from prrr_planner.nodes.cdr.trajectory import (
     encode_joint_trajectory,
 )
 
-__all__ = ["ENCAPSULATION", "decode_joint_trajectory", "decode_path", "decode_trajectory_arrays", "encode_joint_state",
+__all__ = ["ENCAPSULATION", "JointStateArrays", "decode_joint_state", "decode_joint_trajectory",
+           "decode_path", "decode_trajectory_arrays", "encode_joint_state",
            "encode_joint_trajectory", "encode_path", "header_stamp"]

@@ -1,0 +1,121 @@
+"""A hand-over that is safe whichever way the controller replaces its running trajectory.
+
+Jazzy's joint_trajectory_controller replaces the running trajectory at the update after a message
+arrives, whatever its stamp, and bridges from the state it reads then to point 0 (:mod:`.jtc`); ROS 1
+and Rolling's ``allow_trajectory_replacement`` keep the old one until the stamp (:mod:`.timeline`).
+Either way, what the robot does between receipt and take-over depends on the controller, unless the
+message itself says it. So the trajectory a planner sends begins with the *continuation* of the
+motion the robot is executing:
+
+- it is stamped ``stamp_ns`` a little before it is published, so it always arrives after its stamp
+  and the controller enters it mid-way, at its own clock (JTC samples the message, no bridge at all;
+  one that keeps the old motion until the stamp switches to an identical one);
+- from the stamp to ``takeover_ns`` it holds the running motion's own waypoints and exact samples
+  (positions, velocities, accelerations) at both ends, so each segment is the very polynomial the
+  robot is on (a quintic or cubic through a polynomial's own end values is that polynomial);
+- from ``takeover_ns`` on it is the new, checked motion, whose first point is the state there.
+
+What the robot executes before the take-over is therefore the motion checked when it was sent, and
+the motion after it is the one checked now. Times are integer nanoseconds (ROS time).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..kinematics.robot import Robot
+from .timeline import Timeline
+from .trajectory import JointTrajectory
+
+
+@dataclass(frozen=True)
+class HandOver:
+    """A trajectory to send: the running motion's continuation, then the new motion.
+
+    Attributes
+    ----------
+    stamp_ns : header stamp, ns: time 0 of ``trajectory``.
+    takeover_ns : absolute time where the new motion begins, ns.
+    trajectory : times from the stamp, s; the first ``continuation_points`` waypoints are the
+        running motion's (their last is the new motion's first point).
+    continuation_points : waypoints from the stamp up to and including the take-over.
+    """
+
+    stamp_ns: int
+    takeover_ns: int
+    trajectory: JointTrajectory
+    continuation_points: int
+
+
+def _breakpoints(timeline: Timeline, from_ns: int, to_ns: int) -> np.ndarray:
+    """Absolute times (ns, increasing) where the continuation needs a waypoint in ``[from_ns, to_ns]``.
+
+    Both ends, every segment start between them and every waypoint of a segment while it runs there:
+    between two breakpoints the timeline is then one polynomial of one segment.
+    """
+    times = {int(from_ns), int(to_ns)}
+    segments = timeline.segments
+    for k, seg in enumerate(segments):
+        end_ns = segments[k + 1].start_ns if k + 1 < len(segments) else to_ns
+        if end_ns <= from_ns or seg.start_ns >= to_ns:
+            continue
+        if seg.start_ns > from_ns:
+            times.add(seg.start_ns)
+        waypoints = seg.start_ns + np.round(seg.trajectory.times * 1e9).astype(np.int64)
+        times.update(int(t) for t in waypoints if from_ns < t < min(end_ns, to_ns))
+    return np.array(sorted(times), dtype=np.int64)
+
+
+def continuation(robot: Robot, timeline: Timeline, from_ns: int, to_ns: int) -> JointTrajectory:
+    """The motion of ``timeline`` from ``from_ns`` to ``to_ns`` as a trajectory whose time 0 is ``from_ns``.
+
+    Waypoint poses are the platform poses by forward kinematics, started near the timeline's own
+    waypoint poses (its assembly); where it holds a state without poses, at the hold's pose if known.
+    """
+    if to_ns <= from_ns:
+        raise ValueError("a continuation needs to_ns > from_ns")
+    at = _breakpoints(timeline, from_ns, to_ns)
+    samples = [timeline.sample(int(t)) for t in at]
+    positions = np.array([s.positions for s in samples])
+    L = robot.config.characteristic_length
+    poses = np.full((len(at), 3), np.nan)
+    for i, s in enumerate(samples):
+        near = s.between_waypoints(L)
+        if near is not None:
+            fk = robot.forward_kinematics(s.positions[3:], s.positions[:3], near[0])
+            poses[i] = fk.pose if fk.converged else near[0]
+    return JointTrajectory((at - at[0]) * 1e-9, positions, np.array([s.velocities for s in samples]),
+                           poses if np.all(np.isfinite(poses)) else None,
+                           accelerations=np.array([s.accelerations for s in samples]))
+
+
+def hand_over(robot: Robot, timeline: Timeline, stamp_ns: int, takeover_ns: int, motion: JointTrajectory) -> HandOver:
+    """The trajectory to send: ``timeline``'s continuation from ``stamp_ns``, then ``motion`` from ``takeover_ns``.
+
+    Parameters
+    ----------
+    timeline : what the robot executes now (the trajectories sent so far).
+    stamp_ns : the header stamp, before the message can arrive (ns).
+    takeover_ns : where ``motion`` begins (ns, > stamp_ns); ``motion.positions[0]`` must be the timeline's
+        state there (the motion was built from it).
+    motion : the new checked motion (times from its own start, s; with velocities and accelerations).
+    """
+    head = continuation(robot, timeline, stamp_ns, takeover_ns)
+    off = np.abs(head.positions[-1] - motion.positions[0]).max()
+    if off > 1e-9:
+        raise ValueError(f"the motion does not begin at the timeline's state at its take-over (off by {off:.3g})")
+    lead = (int(takeover_ns) - int(stamp_ns)) * 1e-9
+    n = len(head.times)
+
+    # The motion's own first point (its exact values) replaces the continuation's last sample.
+    positions = np.vstack([head.positions[:-1], motion.positions])
+    velocities = np.vstack([head.velocities[:-1], motion.velocities])
+    accelerations = (None if motion.accelerations is None
+                     else np.vstack([head.accelerations[:-1], motion.accelerations]))
+    poses = None if head.poses is None or motion.poses is None else np.vstack([head.poses[:-1], motion.poses])
+    trajectory = JointTrajectory(np.r_[head.times[:-1], lead + motion.times], positions, velocities,
+                                 poses, n - 1 + motion.reconfiguration_points,
+                                 motion.min_dexterity, accelerations)
+    return HandOver(int(stamp_ns), int(takeover_ns), trajectory, n)

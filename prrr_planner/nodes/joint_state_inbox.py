@@ -1,0 +1,136 @@
+"""The robot's joint states as the planner reads them: kept as bytes, decoded only when it plans or confirms.
+
+A controller publishes joint states at 100 Hz or more; the planner needs them only when a path comes
+(where is the robot, is it at rest) and while it confirms a take-over. The subscription callback
+therefore only keeps the CDR bytes with their arrival times; :class:`JointStateInbox` decodes the few
+it is asked for. It also estimates the clock offset: the smallest gap between a joint state's stamp (the
+controller's clock) and its arrival (the planner's clock) over the recent ones is the offset plus the
+shortest delivery time.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from prrr_planner.core.execution.tracker import JointReading
+from prrr_planner.nodes.cdr import decode_joint_state
+from prrr_planner.nodes.conversions import MessageError
+
+KEPT = 64                     # joint states kept (0.64 s at 100 Hz)
+OFFSET_SAMPLES = 32           # the clock offset is estimated over this many of the newest
+
+
+@dataclass
+class _Entry:
+    data: bytes
+    received_s: float          # time.monotonic()
+    received_ns: int           # the planner's ROS clock
+    reading: JointReading | None = None
+    decoded: bool = False
+
+
+class JointStateInbox:
+    """The newest joint states of one robot (bytes), decoded on demand into :class:`JointReading`.
+
+    Parameters
+    ----------
+    joint_names : the robot's six joint names, in the order readings are given.
+    clock : the planner's ROS time, ns.
+    """
+
+    def __init__(self, joint_names, clock):
+        self.joint_names = tuple(joint_names)
+        self._clock = clock
+        self._entries: deque[_Entry] = deque(maxlen=KEPT)
+        self.cond = threading.Condition()
+        self.foreign = 0              # joint states decoded that were not this robot's or unreadable
+
+    def put(self, data: bytes) -> None:
+        """The subscription callback: keep the bytes and their arrival times (nothing else)."""
+        entry = _Entry(data, time.monotonic(), self._clock())
+        with self.cond:
+            self._entries.append(entry)
+            self.cond.notify_all()
+
+    def _decode(self, entry: _Entry) -> JointReading | None:
+        if not entry.decoded:
+            entry.decoded, entry.reading = True, self._reading(entry.data)
+            if entry.reading is None:
+                self.foreign += 1
+        return entry.reading
+
+    def _reading(self, data: bytes) -> JointReading | None:
+        """This robot's joints of a joint state (non-finite velocities count as absent); None if not its own."""
+        try:
+            msg = decode_joint_state(data)
+        except MessageError:
+            return None
+        names = msg.names
+        if len(msg.position) != len(names) or not set(self.joint_names) <= set(names):
+            return None                          # someone else's joints
+        order = [names.index(n) for n in self.joint_names]
+        pos = msg.position[order]
+        if not np.all(np.isfinite(pos)):
+            return None
+        vel = msg.velocity[order] if len(msg.velocity) == len(names) else None
+        if vel is not None and not np.all(np.isfinite(vel)):
+            vel = None                           # no velocity state interface: NaN, as joint_state_broadcaster
+        return JointReading(msg.stamp_ns, pos, vel)
+
+    def readings(self, max_age: float) -> list[JointReading]:
+        """This robot's joint states received in the last ``max_age`` s, oldest first (empty if none).
+
+        Waits up to ``max_age`` s for a fresh one.
+        """
+        with self.cond:
+            self.cond.wait_for(lambda: self._fresh(max_age), timeout=max_age)
+            now = time.monotonic()
+            entries = [e for e in self._entries if now - e.received_s <= max_age]
+        return [r for r in map(self._decode, entries) if r is not None]
+
+    def _fresh(self, max_age: float) -> bool:
+        return bool(self._entries) and time.monotonic() - self._entries[-1].received_s <= max_age
+
+    def reading_at_or_after(self, stamp_ns: int, timeout: float) -> JointReading | None:
+        """The first of this robot's joint states stamped at or after ``stamp_ns`` (waits up to ``timeout`` s)."""
+        deadline = time.monotonic() + timeout
+        while True:
+            with self.cond:
+                entries, count = list(self._entries), len(self._entries)
+            for entry in entries:               # decoded once each (cached), so a rescan is cheap
+                reading = self._decode(entry)
+                if reading is not None and reading.stamp_ns >= stamp_ns:
+                    return reading
+            left = deadline - time.monotonic()
+            if left <= 0.0:
+                return None
+            last = entries[-1] if entries else None
+            with self.cond:
+                self.cond.wait_for(lambda c=count, e=last: bool(self._entries) and (
+                    len(self._entries) != c or self._entries[-1] is not e), timeout=left)
+
+    def newest(self) -> JointReading | None:
+        """The newest of this robot's joint states (None if none)."""
+        with self.cond:
+            entries = list(self._entries)
+        for entry in reversed(entries):
+            reading = self._decode(entry)
+            if reading is not None:
+                return reading
+        return None
+
+    def clock_offset_ns(self) -> int | None:
+        """Smallest (arrival on the planner's clock - stamp) over the newest joint states, ns; None if none.
+
+        Positive: the stamps are behind the planner's clock (offset plus the shortest delivery time);
+        negative: the controller's clock is ahead by at least that much.
+        """
+        with self.cond:
+            entries = list(self._entries)[-OFFSET_SAMPLES:]
+        gaps = [e.received_ns - r.stamp_ns for e in entries if (r := self._decode(e)) is not None]
+        return min(gaps) if gaps else None
