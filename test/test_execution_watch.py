@@ -1,0 +1,156 @@
+"""The planner's reading of joint states (raw inbox, clock offset) and its confirmation of take-overs, without ROS."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+from conftest import ROBOT_YAML
+
+from prrr_planner.core.execution.handover import HandOver
+from prrr_planner.core.execution.state import RobotState
+from prrr_planner.core.execution.tracker import JointReading, Tracker, Verdict
+from prrr_planner.core.execution.trajectory import JointTrajectory
+from prrr_planner.core.kinematics.robot import Robot
+from prrr_planner.nodes.cdr import encode_joint_state
+from prrr_planner.nodes.execution_watch import ExecutionWatch, Watched
+from prrr_planner.nodes.joint_state_inbox import JointStateInbox
+from prrr_planner.nodes.protocol import Execution
+
+ROBOT = Robot.from_yaml(ROBOT_YAML)
+NAMES = ROBOT.config.joint_names
+MS = 1_000_000
+T0 = 1_000_000 * MS
+HOME = RobotState.at_rest(ROBOT).joints
+
+
+def state_bytes(stamp_ns, positions, velocities=None, names=NAMES):
+    return encode_joint_state(names, positions, velocities, "", divmod(int(stamp_ns), 1_000_000_000))
+
+
+class FakeClock:
+    def __init__(self, ns):
+        self.ns = ns
+
+    def __call__(self):
+        return self.ns
+
+
+def test_the_inbox_decodes_only_what_it_is_asked_for_in_the_robot_s_joint_order():
+    inbox = JointStateInbox(NAMES, FakeClock(T0))
+    shuffled = tuple(reversed(NAMES)) + ("gripper",)
+    inbox.put(state_bytes(T0 - MS, np.r_[HOME[::-1], 7.0], names=shuffled))
+    reading = inbox.newest()
+    np.testing.assert_array_equal(reading.positions, HOME)
+    assert reading.velocities is None and reading.stamp_ns == T0 - MS
+
+
+def test_nan_velocities_count_as_absent_and_foreign_or_garbled_states_are_skipped():
+    inbox = JointStateInbox(NAMES, FakeClock(T0))
+    inbox.put(state_bytes(T0 - 3 * MS, HOME, np.full(6, np.nan)))
+    inbox.put(state_bytes(T0 - 2 * MS, [1.0, 2.0], names=("a", "b")))
+    inbox.put(b"\x00\x01\x00\x00garbage")
+    inbox.put(state_bytes(T0 - MS, np.r_[np.nan, HOME[1:]]))
+    readings = inbox.readings(1.0)
+    assert len(readings) == 1 and readings[0].velocities is None
+    assert inbox.foreign == 3
+
+
+def test_the_clock_offset_is_the_smallest_gap_of_stamp_and_arrival():
+    clock = FakeClock(T0)
+    inbox = JointStateInbox(NAMES, clock)
+    for k, delivery in enumerate((4, 1, 9, 2)):
+        clock.ns = T0 + k * 10 * MS
+        inbox.put(state_bytes(clock.ns - delivery * MS - 30 * MS, HOME))    # the controller 30 ms behind
+    assert inbox.clock_offset_ns() == 31 * MS
+    ahead = JointStateInbox(NAMES, FakeClock(T0))
+    ahead.put(state_bytes(T0 + 25 * MS, HOME))
+    assert ahead.clock_offset_ns() == -25 * MS
+
+
+def test_reading_at_or_after_waits_for_a_later_stamp():
+    inbox = JointStateInbox(NAMES, FakeClock(T0))
+    inbox.put(state_bytes(T0, HOME))
+    later = threading.Timer(0.05, lambda: inbox.put(state_bytes(T0 + 20 * MS, HOME)))
+    later.start()
+    reading = inbox.reading_at_or_after(T0 + 10 * MS, timeout=5.0)
+    later.join()
+    assert reading is not None and reading.stamp_ns == T0 + 20 * MS
+    assert inbox.reading_at_or_after(T0 + 50 * MS, timeout=0.05) is None
+
+
+def moving_away(duration=0.5):
+    """From home, the first revolute joint turns 0.1 rad over ``duration`` s (no platform motion needed)."""
+    end = HOME + np.r_[0, 0, 0, 0.1, 0, 0]
+    t = np.linspace(0.0, duration, 11)
+    s = 3 * (t / duration) ** 2 - 2 * (t / duration) ** 3
+    return JointTrajectory(t, HOME + np.outer(s, end - HOME), np.gradient(HOME + np.outer(s, end - HOME), t, axis=0))
+
+
+def setup(confirmations):
+    inbox = JointStateInbox(NAMES, FakeClock(T0))
+    tracker = Tracker(ROBOT)
+    tracker.follow([JointReading(T0 - k * 50 * MS, HOME, None) for k in (3, 2, 1, 0)])
+    traj = moving_away()
+    takeover = T0 + 100 * MS
+    tracker.send(takeover, takeover, traj, T0 - 500 * MS)
+    watch = ExecutionWatch(tracker, inbox, lambda *a: confirmations.append(a))
+    sent = Watched(1, "k", takeover + round(traj.duration * 1e9))
+    return inbox, tracker, watch, traj, HandOver(takeover, takeover, traj, 1), sent
+
+
+def feed(inbox, traj, takeover, follows_new: bool, until_ms=400):
+    for ms in range(0, until_ms, 10):
+        t = takeover + ms * MS
+        q = traj.sample(ms * 1e-3).positions[0] if follows_new else HOME
+        inbox.put(state_bytes(t, q, np.zeros(6)))          # mock hardware: velocity reads 0
+
+
+@pytest.mark.parametrize("follows_new, expected", [(True, Verdict.TAKEN_OVER), (False, Verdict.NOT_EXECUTED)])
+def test_confirm_reads_the_verdict_from_the_joint_states(follows_new, expected):
+    found = []
+    inbox, tracker, watch, traj, handover, sent = setup(found)
+    feed(inbox, traj, handover.takeover_ns, follows_new)
+    assert watch.confirm(sent, handover, 1.0, lambda: False) is expected
+    assert found[-1][1] is (Execution.TAKEN_OVER if follows_new else Execution.NOT_EXECUTED)
+    assert tracker.sent is None
+
+
+def test_a_refusal_heard_on_diagnostics_never_makes_ok_by_itself_and_an_accepting_one_never_either():
+    found = []
+    inbox, tracker, watch, traj, handover, sent = setup(found)
+    feed(inbox, traj, handover.takeover_ns, False)          # the robot stays: whatever anyone says
+    assert watch.confirm(sent, handover, 1.0, lambda: False) is Verdict.NOT_EXECUTED
+    found = []
+    inbox, tracker, watch, traj, handover, sent = setup(found)
+    feed(inbox, traj, handover.takeover_ns, True)
+    assert watch.confirm(sent, handover, 1.0, lambda: True) is Verdict.TAKEN_OVER   # a false "refused": still ok
+
+
+def test_without_joint_states_it_is_unconfirmed_and_reported_if_it_runs_after_all():
+    found = []
+    inbox, tracker, watch, traj, handover, sent = setup(found)
+    started = time.monotonic()
+    assert watch.confirm(sent, handover, 0.1, lambda: False) is None
+    assert time.monotonic() - started < 2.0
+    assert found[-1][1] is Execution.UNCONFIRMED and watch.active
+    watch.look(JointReading(handover.takeover_ns + 300 * MS, traj.sample(0.3).positions[0], None))
+    assert found[-1][1] is Execution.RUNS_AFTER_ALL and not watch.active
+
+
+def test_a_path_taken_over_is_watched_until_done_or_deviated():
+    found = []
+    inbox, tracker, watch, traj, handover, sent = setup(found)
+    feed(inbox, traj, handover.takeover_ns, True, until_ms=200)
+    watch.confirm(sent, handover, 1.0, lambda: False)
+    end = traj.positions[-1]
+    watch.look(JointReading(handover.takeover_ns + 700 * MS, end, None))
+    assert found[-1][1] is Execution.DONE and not watch.active
+    found = []
+    inbox, tracker, watch, traj, handover, sent = setup(found)
+    feed(inbox, traj, handover.takeover_ns, True, until_ms=200)
+    watch.confirm(sent, handover, 1.0, lambda: False)
+    watch.look(JointReading(handover.takeover_ns + 300 * MS, traj.sample(0.3).positions[0] + 0.01, None))
+    assert found[-1][1] is Execution.DEVIATED
