@@ -67,7 +67,7 @@ def two_paths(planner):
         motion = motion_for_plan(planner, plan, start, settings)
         assert motion.success, motion.message
         before = tracker.timeline.copy()
-        ho = hand_over(robot, tracker.timeline, published - EARLY, takeover, motion.trajectory)
+        ho = hand_over(robot, tracker.timeline, published - EARLY, takeover, motion.trajectory, tracker.hold_pose)
         tracker.send(ho.stamp_ns, takeover, ho.trajectory, published - 500 * MS)
         tracker.commit()
         sent.append(SimpleNamespace(published=published, handover=ho, motion=motion.trajectory, before=before))

@@ -349,7 +349,7 @@ class PlannerNode(Node):
         # Stamped before it can arrive, on any controller clock within max_clock_offset_ms: the controller
         # enters it mid-way, on the running motion's own continuation (no bridge).
         handover = hand_over(self.robot, self.tracker.timeline, sent_ns - settings.max_clock_offset_ns, takeover_ns,
-                             motion.trajectory)
+                             motion.trajectory, self.tracker.hold_pose)
         # Only what can still be sampled (joint states up to max_state_age_s old) is kept.
         self.watch.replaced()
         self.tracker.send(handover.stamp_ns, takeover_ns, handover.trajectory,

@@ -55,43 +55,48 @@ def _breakpoints(timeline: Timeline, from_ns: int, to_ns: int) -> np.ndarray:
     Both ends, every segment start between them and every waypoint of a segment while it runs there:
     between two breakpoints the timeline is then one polynomial of one segment.
     """
-    times = {int(from_ns), int(to_ns)}
+    times = [np.array([from_ns, to_ns], dtype=np.int64)]
     segments = timeline.segments
     for k, seg in enumerate(segments):
-        end_ns = segments[k + 1].start_ns if k + 1 < len(segments) else to_ns
+        end_ns = min(segments[k + 1].start_ns if k + 1 < len(segments) else to_ns, to_ns)
         if end_ns <= from_ns or seg.start_ns >= to_ns:
             continue
-        if seg.start_ns > from_ns:
-            times.add(seg.start_ns)
         waypoints = seg.start_ns + np.round(seg.trajectory.times * 1e9).astype(np.int64)
-        times.update(int(t) for t in waypoints if from_ns < t < min(end_ns, to_ns))
-    return np.array(sorted(times), dtype=np.int64)
+        times.append(waypoints[(waypoints > from_ns) & (waypoints < end_ns)])
+        if seg.start_ns > from_ns:
+            times.append(np.array([seg.start_ns], dtype=np.int64))
+    return np.unique(np.concatenate(times))
 
 
-def continuation(robot: Robot, timeline: Timeline, from_ns: int, to_ns: int) -> JointTrajectory:
+def continuation(robot: Robot, timeline: Timeline, from_ns: int, to_ns: int,
+                 hold_pose=None) -> JointTrajectory:
     """The motion of ``timeline`` from ``from_ns`` to ``to_ns`` as a trajectory whose time 0 is ``from_ns``.
 
     Waypoint poses are the platform poses by forward kinematics, started near the timeline's own
-    waypoint poses (its assembly); where it holds a state without poses, at the hold's pose if known.
+    waypoint poses (its assembly), or at ``hold_pose`` (3,) where it holds its initial state; None
+    if some are unknown.
     """
     if to_ns <= from_ns:
         raise ValueError("a continuation needs to_ns > from_ns")
     at = _breakpoints(timeline, from_ns, to_ns)
-    samples = [timeline.sample(int(t)) for t in at]
+    samples = timeline.sample_many(at)
     positions = np.array([s.positions for s in samples])
     L = robot.config.characteristic_length
-    poses = np.full((len(at), 3), np.nan)
-    for i, s in enumerate(samples):
-        near = s.between_waypoints(L)
-        if near is not None:
-            fk = robot.forward_kinematics(s.positions[3:], s.positions[:3], near[0])
-            poses[i] = fk.pose if fk.converged else near[0]
+    near = [s.between_waypoints(L) for s in samples]
+    near = [(hold_pose, 0.0) if n is None and s.segment is None and hold_pose is not None else n
+            for n, s in zip(near, samples)]
+    poses = None
+    if all(n is not None for n in near):          # one batch FK, each started on the timeline's assembly
+        guess = np.array([n[0] for n in near], dtype=np.float64)
+        fk = robot.forward_kinematics_batch(positions[:, 3:], positions[:, :3], guess)
+        poses = np.where(fk.converged[:, None], fk.poses, guess)
     return JointTrajectory((at - at[0]) * 1e-9, positions, np.array([s.velocities for s in samples]),
-                           poses if np.all(np.isfinite(poses)) else None,
+                           poses,
                            accelerations=np.array([s.accelerations for s in samples]))
 
 
-def hand_over(robot: Robot, timeline: Timeline, stamp_ns: int, takeover_ns: int, motion: JointTrajectory) -> HandOver:
+def hand_over(robot: Robot, timeline: Timeline, stamp_ns: int, takeover_ns: int, motion: JointTrajectory,
+              hold_pose=None) -> HandOver:
     """The trajectory to send: ``timeline``'s continuation from ``stamp_ns``, then ``motion`` from ``takeover_ns``.
 
     Parameters
@@ -101,8 +106,9 @@ def hand_over(robot: Robot, timeline: Timeline, stamp_ns: int, takeover_ns: int,
     takeover_ns : where ``motion`` begins (ns, > stamp_ns); ``motion.positions[0]`` must be the timeline's
         state there (the motion was built from it).
     motion : the new checked motion (times from its own start, s; with velocities and accelerations).
+    hold_pose : (3,) the platform pose of the timeline's initial state (for its waypoint poses).
     """
-    head = continuation(robot, timeline, stamp_ns, takeover_ns)
+    head = continuation(robot, timeline, stamp_ns, takeover_ns, hold_pose)
     off = np.abs(head.positions[-1] - motion.positions[0]).max()
     if off > 1e-9:
         raise ValueError(f"the motion does not begin at the timeline's state at its take-over (off by {off:.3g})")

@@ -12,6 +12,7 @@ Times are integer nanoseconds (ROS time), so that differences of absolute times 
 
 from __future__ import annotations
 
+from bisect import bisect_right
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -121,6 +122,26 @@ class Timeline:
         js = current.trajectory.sample(t)
         acc = np.zeros(6) if js.accelerations is None else js.accelerations[0]
         return TimelineSample(js.positions[0], js.velocities[0], current, int(js.segment[0]), t, acc)
+
+    def sample_many(self, times_ns) -> list[TimelineSample]:
+        """:meth:`sample` at each of ``times_ns`` (increasing), with one spline evaluation per segment."""
+        times_ns = [int(t) for t in times_ns]
+        starts = [s.start_ns for s in self._segments]
+        index = [bisect_right(starts, t) - 1 for t in times_ns]
+        out: list[TimelineSample | None] = [None] * len(times_ns)
+        for k in set(index):
+            rows = [i for i, j in enumerate(index) if j == k]
+            if k < 0:
+                for i in rows:
+                    out[i] = TimelineSample(self._hold.copy(), np.zeros(6), None, 0, 0.0)
+                continue
+            seg = self._segments[k]
+            t = np.array([(times_ns[i] - seg.start_ns) * 1e-9 for i in rows])
+            js = seg.trajectory.sample(t)
+            acc = np.zeros((len(rows), 6)) if js.accelerations is None else js.accelerations
+            for n, i in enumerate(rows):
+                out[i] = TimelineSample(js.positions[n], js.velocities[n], seg, int(js.segment[n]), float(t[n]), acc[n])
+        return out
 
     def at_rest_after(self, t_ns: int) -> bool:
         """Whether nothing is scheduled after ``t_ns`` and the motion running then has finished."""

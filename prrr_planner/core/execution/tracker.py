@@ -190,6 +190,11 @@ class Tracker:
         self._unconfirmed_end_ns = sent.end_ns if unanswered else 0
 
     @property
+    def hold_pose(self) -> np.ndarray:
+        """(3,) platform pose of the timeline's initial (held) state."""
+        return self._hold_pose.copy()
+
+    @property
     def sent(self) -> _Sent | None:
         """The trajectory sent and not yet judged (None if none)."""
         return self._sent
