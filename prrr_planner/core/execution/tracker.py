@@ -21,6 +21,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import Enum
 
+import numpy as np
+
 from ..kinematics.robot import Robot
 from .state import RobotState
 from .state_check import JointReading, StateCheck, at_rest, deviation
