@@ -22,8 +22,10 @@
     reconfiguration_budget_ms: 50.0   # search for a safe reconfiguration when no straight line is safe
     takeover_lead_ms: 100.0       # a new trajectory takes over this long after it is planned
     max_state_age_s: 0.5          # joint states older than this are never used
-    confirm_with_controller: true # ok only once the controller's diagnostics accept the trajectory; false
-                                  # next to a controller that publishes none (ros2_control's JTC)
+    state_tolerance: 0.001        # m, rad: joint states may differ this much from the commanded motion
+    state_lag_ms: 20.0            # and trail it this long (a servo's lag up to about half of it)
+    max_clock_offset_ms: 20.0     # the controller's clock against the planner's; also the early stamp
+    confirm_timeout_s: 3.0        # no joint states this long after a take-over: the path is an error
     controller_name: "prrr_controller"
     frame_id: "prrr_base"
     max_poses: 10000
