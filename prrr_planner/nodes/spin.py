@@ -8,6 +8,7 @@ users expect from a command-line tool; never a traceback.
 from __future__ import annotations
 
 import contextlib
+import gc
 import os
 import sys
 import tempfile
@@ -143,6 +144,10 @@ def run(make_node, name: str, startup_errors: tuple[type[Exception], ...], args=
     except (_rclpy.RCLError, NameValidationException) as exc:   # e.g. -r __node:=1st or -r __ns:=bad-ns
         rclpy.try_shutdown()
         return _fatal(name, rcl_problem(exc))
+    # Everything built so far (maps, compiled kernels, rclpy's objects) lives as long as the node: out of
+    # the collector's generations, so a full collection never walks it in the middle of a path.
+    gc.collect()
+    gc.freeze()
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
