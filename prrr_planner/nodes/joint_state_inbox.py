@@ -1,10 +1,11 @@
-"""The robot's joint states as the planner reads them: kept as bytes, decoded only when it plans or confirms.
+"""The robot's joint states as the planner reads them: taken and decoded only when it plans or confirms.
 
 A controller publishes joint states at 100 Hz or more; the planner needs them only when a path comes
-(where is the robot, is it at rest) and while it confirms a take-over. The subscription callback
-therefore only keeps the CDR bytes with their arrival times; :class:`JointStateInbox` decodes the few
-it is asked for. It also estimates the clock offset: the smallest gap between a joint state's stamp (the
-controller's clock) and its arrival (the planner's clock) over the recent ones is the offset plus the
+(where is the robot, is it at rest) and while it confirms a take-over. So no callback runs for them:
+the messages wait in the subscription's history (KEEP_LAST, deep enough for the rest window) and
+:class:`JointStateInbox` takes them, as CDR bytes with their arrival time, when it is asked; it decodes
+only the ones it needs. It also estimates the clock offset: the smallest gap between a joint state's stamp
+(the controller's clock) and its arrival (the planner's clock) over the recent ones is the offset plus the
 shortest delivery time.
 """
 
@@ -13,6 +14,7 @@ from __future__ import annotations
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,15 +23,15 @@ from prrr_planner.core.execution.tracker import JointReading
 from prrr_planner.nodes.cdr import decode_joint_state
 from prrr_planner.nodes.conversions import MessageError
 
-KEPT = 64                     # joint states kept (0.64 s at 100 Hz)
+KEPT = 128                    # joint states kept (1.28 s at 100 Hz; the subscription's depth too)
 OFFSET_SAMPLES = 32           # the clock offset is estimated over this many of the newest
+POLL_S = 0.002                # while waiting for a joint state, look this often
 
 
 @dataclass
 class _Entry:
     data: bytes
-    received_s: float          # time.monotonic()
-    received_ns: int           # the planner's ROS clock
+    received_ns: int           # arrival, on the planner's clock (ns)
     reading: JointReading | None = None
     decoded: bool = False
 
@@ -41,21 +43,44 @@ class JointStateInbox:
     ----------
     joint_names : the robot's six joint names, in the order readings are given.
     clock : the planner's ROS time, ns.
+    take : returns the next message waiting in the subscription as (CDR bytes, arrival ns on the planner's
+        clock), or None when none waits; None: messages come only through :meth:`put`.
     """
 
-    def __init__(self, joint_names, clock):
+    def __init__(self, joint_names, clock, take: Callable[[], tuple[bytes, int] | None] | None = None):
         self.joint_names = tuple(joint_names)
         self._clock = clock
+        self._take = take
         self._entries: deque[_Entry] = deque(maxlen=KEPT)
         self.cond = threading.Condition()
         self.foreign = 0              # joint states decoded that were not this robot's or unreadable
 
-    def put(self, data: bytes) -> None:
-        """The subscription callback: keep the bytes and their arrival times (nothing else)."""
-        entry = _Entry(data, time.monotonic(), self._clock())
+    def put(self, data: bytes, received_ns: int | None = None) -> None:
+        """Keep a joint state's bytes and its arrival time (now if not given); nothing else."""
+        entry = _Entry(data, self._clock() if received_ns is None else int(received_ns))
         with self.cond:
             self._entries.append(entry)
             self.cond.notify_all()
+
+    def _pull(self) -> None:
+        """Take every message waiting in the subscription (oldest first)."""
+        if self._take is None:
+            return
+        while (taken := self._take()) is not None:
+            self.put(*taken)
+
+    def _wait(self, predicate, timeout: float) -> None:
+        """Until ``predicate()`` (after taking what waits) or ``timeout`` s: poll the subscription, or wait on put."""
+        deadline = time.monotonic() + timeout
+        while True:
+            self._pull()
+            with self.cond:
+                if predicate():
+                    return
+                left = deadline - time.monotonic()
+                if left <= 0.0:
+                    return
+                self.cond.wait(min(left, POLL_S) if self._take is not None else left)
 
     def _decode(self, entry: _Entry) -> JointReading | None:
         if not entry.decoded:
@@ -87,35 +112,33 @@ class JointStateInbox:
 
         Waits up to ``max_age`` s for a fresh one.
         """
+        self._wait(lambda: self._fresh(max_age), max_age)
         with self.cond:
-            self.cond.wait_for(lambda: self._fresh(max_age), timeout=max_age)
-            now = time.monotonic()
-            entries = [e for e in self._entries if now - e.received_s <= max_age]
+            now = self._clock()
+            entries = [e for e in self._entries if now - e.received_ns <= max_age * 1e9]
         return [r for r in map(self._decode, entries) if r is not None]
 
     def _fresh(self, max_age: float) -> bool:
-        return bool(self._entries) and time.monotonic() - self._entries[-1].received_s <= max_age
+        return bool(self._entries) and self._clock() - self._entries[-1].received_ns <= max_age * 1e9
 
     def reading_at_or_after(self, stamp_ns: int, timeout: float) -> JointReading | None:
         """The first of this robot's joint states stamped at or after ``stamp_ns`` (waits up to ``timeout`` s)."""
-        deadline = time.monotonic() + timeout
-        while True:
-            with self.cond:
-                entries, count = list(self._entries), len(self._entries)
-            for entry in entries:               # decoded once each (cached), so a rescan is cheap
+        found: list[JointReading] = []
+
+        def arrived() -> bool:
+            for entry in self._entries:          # decoded once each (cached), so a rescan is cheap
                 reading = self._decode(entry)
                 if reading is not None and reading.stamp_ns >= stamp_ns:
-                    return reading
-            left = deadline - time.monotonic()
-            if left <= 0.0:
-                return None
-            last = entries[-1] if entries else None
-            with self.cond:
-                self.cond.wait_for(lambda c=count, e=last: bool(self._entries) and (
-                    len(self._entries) != c or self._entries[-1] is not e), timeout=left)
+                    found.append(reading)
+                    return True
+            return False
+
+        self._wait(arrived, timeout)
+        return found[0] if found else None
 
     def newest(self) -> JointReading | None:
         """The newest of this robot's joint states (None if none)."""
+        self._pull()
         with self.cond:
             entries = list(self._entries)
         for entry in reversed(entries):
@@ -130,6 +153,7 @@ class JointStateInbox:
         Positive: the stamps are behind the planner's clock (offset plus the shortest delivery time);
         negative: the controller's clock is ahead by at least that much.
         """
+        self._pull()
         with self.cond:
             entries = list(self._entries)[-OFFSET_SAMPLES:]
         gaps = [e.received_ns - r.stamp_ns for e in entries if (r := self._decode(e)) is not None]

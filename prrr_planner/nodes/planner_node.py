@@ -51,7 +51,6 @@ from prrr_planner.core.planner import Plan, RedundancyPlanner
 from prrr_planner.nodes import protocol
 from prrr_planner.nodes.cdr import decode_path, encode_joint_state, encode_joint_trajectory
 from prrr_planner.nodes.common import (
-    COMMANDS,
     DIAGNOSTICS,
     LATCHED,
     PATHS,
@@ -67,6 +66,7 @@ from prrr_planner.nodes.conversions import MessageError, poses_from_path_arrays,
 from prrr_planner.nodes.execution_watch import ExecutionWatch, Watched
 from prrr_planner.nodes.joint_state_inbox import JointStateInbox
 from prrr_planner.nodes.markers import plan_markers
+from prrr_planner.nodes.on_demand import LATEST, ON_DEMAND, OnDemand, taker, unused
 from prrr_planner.nodes.path_outcome import PathJob, job_values, ok_figures, peak_shares, plan_figures
 from prrr_planner.nodes.planner_settings import (
     DECLARED,
@@ -114,20 +114,23 @@ class PlannerNode(Node):
         self._values, self.settings = values, settings_from(values, self._robot_limits)
         self.planner = RedundancyPlanner(self.robot, self.map, self.settings.planner)
         self.tracker = Tracker(self.robot, self.settings.state_check)
-        self.inbox = JointStateInbox(self.robot.config.joint_names, self._now_ns)
-        self.watch = ExecutionWatch(self.tracker, self.inbox, self._report_execution)
-
         controller = self.settings.controller_name
+        # Joint states and poses: no callback at 100 Hz; they wait in their subscriptions' history and
+        # are taken when a path is planned or confirmed (an executor never serves them).
+        on_demand = OnDemand()
+        self.sub_joints = self.create_subscription(JointState, "joint_states", unused, ON_DEMAND, raw=True,
+                                                   callback_group=on_demand)
+        self.sub_pose = self.create_subscription(PoseStamped, f"{controller}/end_effector_pose", unused,
+                                                 LATEST, raw=True, callback_group=on_demand)
+        self.inbox = JointStateInbox(self.robot.config.joint_names, self._now_ns, taker(self.sub_joints))
+        self._take_pose = taker(self.sub_pose)
+        self.watch = ExecutionWatch(self.tracker, self.inbox, self._report_execution)
         self.diagnostics = Diagnostics(self, robot_id(self, self.settings.robot_id))
         self.pub_actuators = self.create_publisher(JointState, "~/redundant_actuators", LATCHED)
         self.pub_trajectory = self.create_publisher(JointTrajectory, f"{controller}/joint_trajectory", TRAJECTORIES)
         self.pub_markers = self.create_publisher(MarkerArray, "~/markers", LATCHED)
         self.sub_path = self.create_subscription(Path, "~/path", self._on_path, PATHS, raw=True)
-        # Raw: 100 Hz of joint states and poses cost one append each; decoded only when needed.
-        self.sub_joints = self.create_subscription(JointState, "joint_states", self.inbox.put, COMMANDS, raw=True)
-        self.sub_pose = self.create_subscription(PoseStamped, f"{controller}/end_effector_pose", self._on_pose,
-                                                 COMMANDS, raw=True)
-        # The controller's answers to our trajectories (accepted, and when it takes over; or refused).
+        # The controller's answers to our trajectories (evidence for an outcome, never enough for ok).
         self._controller_status = protocol.status_name(f"{self.get_namespace().rstrip('/')}/{controller}",
                                                 protocol.EXECUTION_STATUS)
         self._answers: dict[str, protocol.Answer] = {}
@@ -135,7 +138,7 @@ class PlannerNode(Node):
                                                     DIAGNOSTICS)
 
         self._state = threading.Condition()      # the controller's answers
-        self._pose_bytes = None                  # the last reported platform pose (CDR), decoded when needed
+        self._pose_bytes = None                  # the last reported platform pose (CDR) taken, decoded when needed
         self._cond = threading.Condition()
         self._pending: list[PathJob] = []           # not yet planned, oldest first
         self._sequence = 0
@@ -191,11 +194,10 @@ class PlannerNode(Node):
                                                  coverer=self.planner.coverer)
 
     # -- inputs -----------------------------------------------------------------------------------
-    def _on_pose(self, data: bytes) -> None:
-        self._pose_bytes = data
-
     def _last_pose(self) -> np.ndarray | None:
         """The controller's last reported platform pose (3,), or None (a start for FK at rest only)."""
+        while (taken := self._take_pose()) is not None:
+            self._pose_bytes = taken[0]
         data = self._pose_bytes
         if data is None:
             return None
