@@ -63,11 +63,12 @@ class JointStateInbox:
             self.cond.notify_all()
 
     def _pull(self) -> None:
-        """Take every message waiting in the subscription (oldest first)."""
+        """Take every message waiting in the subscription (oldest first; any thread)."""
         if self._take is None:
             return
-        while (taken := self._take()) is not None:
-            self.put(*taken)
+        with self.cond:                           # reentrant: put() takes it again
+            while (taken := self._take()) is not None:
+                self.put(*taken)
 
     def _wait(self, predicate, timeout: float) -> None:
         """Until ``predicate()`` (after taking what waits) or ``timeout`` s: poll the subscription, or wait on put."""

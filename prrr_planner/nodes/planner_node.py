@@ -421,7 +421,13 @@ class PlannerNode(Node):
                        "trajectory_subscribers": self.pub_trajectory.get_subscription_count(),
                        "actuators_subscribers": self.pub_actuators.get_subscription_count(),
                        "diagnostics_subscribers": self.diagnostics.publisher.get_subscription_count()})
+        offset = self.inbox.clock_offset_ns()
+        if offset is not None:
+            values["joint_states_behind_ms"] = f"{offset / 1e6:.1f}"    # clock offset + shortest delivery
         problems = self._setup.problems()
+        if offset is not None and abs(offset) > self.settings.max_clock_offset_ns:
+            problems["clock_offset"] = (f"joint_states stamps {abs(offset) / 1e6:.1f} ms "
+                                        f"{'behind' if offset > 0 else 'ahead of'} the planner's clock")
         values.update(problems)
         self.diagnostics.report(protocol.NODE_STATUS, "warn" if problems else "ok", state, values)
 
