@@ -125,7 +125,9 @@ def test_a_joint_state_off_the_timeline_by_more_than_the_tolerance_is_not_matche
     tracker.commit()
     off = traj.sample(0.25).positions[0] + np.r_[2 * TOLERANCE, np.zeros(5)]
     with pytest.raises(StateUnknown, match="did not send"):
-        tracker.follow([JointReading(T0 + NS // 4, off, None)])
+        tracker.follow([JointReading(T0 + NS // 4, off, np.r_[0.02, np.zeros(5)])])
+    with pytest.raises(StateUnknown, match="not enough joint states"):
+        tracker.follow([JointReading(T0 + NS // 4, off, None)])     # one still reading tells nothing of rest
 
 
 def test_old_segments_are_forgotten_when_a_trajectory_is_sent():

@@ -74,17 +74,26 @@ def deviation(timeline: Timeline, reading: JointReading, lag_ns: int) -> float:
     return float(np.max(np.maximum(low - reading.positions, reading.positions - high).clip(min=0.0)))
 
 
-def at_rest(readings, check: StateCheck) -> bool:
-    """Whether the readings (oldest first) show a robot at rest: positions still over the rest window.
+def rest_evidence(readings, check: StateCheck) -> str:
+    """What the readings (oldest first) say of rest: '' at rest, else why not ('moving' or 'too few').
 
-    Readings without a stamp newer than the rest window before the newest one are not used; the
-    newest must not prove motion by its velocity field.
+    At rest: the positions stay within ``tolerance`` over the rest window (at least three readings
+    spanning half of it), and the newest does not prove motion by its velocity field.
     """
-    if not readings or readings[-1].moving_by_velocity():
-        return False
+    if not readings:
+        return "too few"
+    if readings[-1].moving_by_velocity():
+        return "moving"
     newest = readings[-1].stamp_ns
     recent = [r for r in readings if newest - r.stamp_ns <= check.rest_window_ns]
-    if len(recent) < 3 or newest - recent[0].stamp_ns < check.rest_window_ns // 2:
-        return False
     positions = np.array([r.positions for r in recent])
-    return bool(np.all(positions.max(axis=0) - positions.min(axis=0) <= check.tolerance))
+    if np.any(positions.max(axis=0) - positions.min(axis=0) > check.tolerance):
+        return "moving"
+    if len(recent) < 3 or newest - recent[0].stamp_ns < check.rest_window_ns // 2:
+        return "too few"
+    return ""
+
+
+def at_rest(readings, check: StateCheck) -> bool:
+    """Whether the readings (oldest first) show a robot at rest (see :func:`rest_evidence`)."""
+    return rest_evidence(readings, check) == ""

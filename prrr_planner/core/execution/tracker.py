@@ -25,7 +25,7 @@ import numpy as np
 
 from ..kinematics.robot import Robot
 from .state import RobotState
-from .state_check import JointReading, StateCheck, at_rest, deviation
+from .state_check import JointReading, StateCheck, deviation, rest_evidence
 from .timeline import Timeline
 from .trajectory import JointTrajectory
 
@@ -106,10 +106,14 @@ class Tracker:
             if self.agrees(candidate, reading):
                 self._timeline, self._unconfirmed = candidate, None
                 return candidate
-        if not at_rest(readings, self.check):
+        evidence = rest_evidence(readings, self.check)
+        if evidence == "moving":
             raise StateUnknown("the robot is moving on a motion this planner did not send (its joint states differ "
                                "from the trajectories sent beyond state_tolerance); send the path again once it is "
                                "at rest")
+        if evidence:
+            raise StateUnknown(f"not enough joint states yet to tell that the robot is at rest (it takes "
+                               f"{self.check.rest_window_ns / 1e9:g} s of them)")
         pos = reading.positions
         fk = self.robot.forward_kinematics(pos[3:], pos[:3], self._hold_pose if reading.pose is None else reading.pose)
         if not fk.converged:
