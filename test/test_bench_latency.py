@@ -62,3 +62,19 @@ def test_lean_client_round_trips_through_the_echo_node(domain_id, tmp_path, sig)
         rc = stopped(proc, sig)
     assert rc == 0, log.read_text()
     assert "Traceback" not in log.read_text()
+
+
+def test_bench_idle_reads_each_process_s_own_cpu_time():
+    import subprocess
+    import sys
+
+    from prrr_planner.tools.bench_idle import measure
+    busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    resting = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        spent, wall = measure({"busy": busy, "resting": resting}, 0.5)
+    finally:
+        busy.kill()
+        resting.kill()
+    assert wall >= 0.5
+    assert spent["busy"] > 0.1 and spent["resting"] < spent["busy"] / 5

@@ -6,10 +6,9 @@ same relative topic names). A lean client (one raw Path publisher and one raw tr
 per target, gc off) sends pre-serialized circles, one after another, and times each path -> trajectory
 round trip; rounds alternate between the planner and the floor. The planner's own split (queued, decode + robot state,
 plan, motion, publish, controller's answer) is read from /diagnostics after the timed trips, never
-during them. ``--idle S`` instead measures the CPU time of each node process over S seconds at rest.
+during them. The idle cost of a robot at rest is measured by ``tools/bench_idle``.
 
     python -m prrr_planner.tools.bench_latency --rounds 4 --trips 50 --redundancy 3 --points 221
-    python -m prrr_planner.tools.bench_latency --idle 30
 """
 
 from __future__ import annotations
@@ -339,44 +338,6 @@ def bench(args) -> int:
     return 0 if len(figures["latency_ms"]["/"]) else 1
 
 
-# -- idle cost ------------------------------------------------------------------------------------
-def cpu_seconds(pid: int) -> float:
-    """User + system CPU time of process ``pid`` (all its threads) so far [s]."""
-    try:
-        import psutil
-        t = psutil.Process(pid).cpu_times()
-        return t.user + t.system
-    except ImportError:
-        fields = FilePath(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")      # utime, stime
-
-
-def idle(args) -> int:
-    """CPU time of each node process over ``args.idle`` s with the robot at rest and no client."""
-    domain = loopback_domain()
-    log_dir = FilePath(tempfile.mkdtemp(prefix="prrr_idle_"))
-    try:
-        with node_processes(domain, log_dir, robot_args(args.redundancy, log_dir),
-                            robot_args(args.redundancy, log_dir)) as (procs, _), ExitStack() as stack:
-            procs = dict(procs)
-            if args.floor:
-                procs["echo (floor)"] = floor_process(stack, domain, log_dir)
-            time.sleep(2.0)                    # discovery's start-up traffic stays out of the window
-            before = {name: cpu_seconds(p.pid) for name, p in procs.items()}
-            t0 = time.monotonic()
-            time.sleep(args.idle)
-            spent = {name: cpu_seconds(p.pid) - before[name] for name, p in procs.items()}
-            wall = time.monotonic() - t0
-    except RuntimeError as exc:
-        print(f"{exc} (logs in {log_dir})", file=sys.stderr)
-        return 1
-    print(f"idle over {wall:.1f} s, robot at rest, no client (load {os.getloadavg()[0]:.2f}):")
-    for name, cpu in spent.items():
-        print(f"  {name}: {100 * cpu / wall:.2f} % of a core ({cpu:.2f} s CPU)")
-    print("issue 17 targets: planner <= 3 %, controller <= 6 % at 100 Hz")
-    return 0
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="bench_latency", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -391,13 +352,11 @@ def main(argv=None) -> int:
     ap.add_argument("--warmup", type=int, default=3, help="untimed paths before the rounds (default 3)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the circles' centres")
     ap.add_argument("--param", action="append", default=[], metavar="NAME:=VALUE", help="planner parameter")
-    ap.add_argument("--idle", type=float, default=None, metavar="S",
-                    help="instead: CPU of each node process over S s at rest")
     ap.add_argument("--json", default=None, help="also write the figures to this JSON file")
     args = ap.parse_args(argv)
     if min(args.rounds, args.trips, args.points - 1, args.warmup) < 1:
         ap.error("--rounds, --trips and --warmup must be >= 1, --points >= 2")
-    return idle(args) if args.idle is not None else bench(args)
+    return bench(args)
 
 
 if __name__ == "__main__":
