@@ -25,8 +25,9 @@ library's (SIMD builds of numpy).
 
 from __future__ import annotations
 
+import dataclasses
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -36,7 +37,9 @@ from ..kinematics.angles import wrap_angle
 from ..kinematics.criterion import det_a
 from ..kinematics.geometry import kernel_geometry, warm_up_geometry
 from ..kinematics.robot import Robot
+from . import motion_bound
 from .motion_check_compiled import (
+    _BOUND,
     _BRANCH,
     _DEXTERITY,
     _FK,
@@ -141,7 +144,7 @@ def check_motion(robot: Robot, trajectory: JointTrajectory, *, start_pose, min_d
     # Segment by segment in chunks: no numpy call runs long, so a thread that checks a long trajectory
     # never keeps another (the controller's execution) from the interpreter for more than a few ms.
     per_chunk = max(_CHUNK_SAMPLES // n, 1)
-    lowest, det_ref, samples = np.inf, None, 0
+    lowest, det_ref, samples, dexterity = np.inf, None, 0, []
     for first in range(0, max(T - 1, 1), per_chunk):
         seg = np.arange(first, min(first + per_chunk, T - 1)) if T > 1 else np.zeros(0, dtype=np.int64)
         part = _check_segments(robot, trajectory, waypoint_poses, seg, n, min_dexterity, det_ref,
@@ -150,6 +153,13 @@ def check_motion(robot: Robot, trajectory: JointTrajectory, *, start_pose, min_d
         if not part.ok:
             return MotionCheck(False, part.reason, nan, float("nan"), samples)
         lowest, det_ref = min(lowest, part.min_dexterity), part.det_ref
+        dexterity.append(part.dexterity)
+    if T > 1:
+        part = _bisect(robot, trajectory, waypoint_poses, np.concatenate(dexterity), n, min_dexterity, det_ref)
+        samples += part.samples
+        if not part.ok:
+            return MotionCheck(False, part.reason, nan, float("nan"), samples)
+        lowest = min(lowest, part.min_dexterity)
     return MotionCheck(True, "", waypoint_poses, float(lowest), samples)
 
 
@@ -163,19 +173,69 @@ class _Part:
     min_dexterity: float
     det_ref: float | None
     samples: int
+    dexterity: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 def _check_segments(robot: Robot, trajectory: JointTrajectory, waypoint_poses: np.ndarray, seg: np.ndarray,
                     n: int, min_dexterity: float, det_ref, last: bool) -> _Part:
     """Check the samples of segments ``seg`` (waypoint i + k/n, k < n), plus the final waypoint if ``last``."""
-    times_all = trajectory.times
-    T = len(times_all)
+    T = len(trajectory.times)
     frac = np.arange(n) / n
     s = np.tile(frac, len(seg))
     seg = np.repeat(seg, n)
     if last:
         seg = np.r_[seg, max(T - 2, 0)].astype(np.int64)
         s = np.r_[s, 1.0 if T > 1 else 0.0]
+    return _check_samples(robot, trajectory, waypoint_poses, seg, s, min_dexterity, det_ref)
+
+
+def _bisect(robot: Robot, trajectory: JointTrajectory, waypoint_poses: np.ndarray, dexterity: np.ndarray,
+            n: int, min_dexterity: float, det_ref: float) -> _Part:
+    """Bisect the intervals between samples where the dexterity may fall below the minimum (see motion_bound).
+
+    ``dexterity`` holds the regular samples' values. Each round checks the midpoints of the intervals
+    not yet proven safe, in chunks of the motion's order, then bounds both halves.
+    """
+    times = trajectory.times
+    iv = motion_bound.first_intervals(times, dexterity, n)
+    iv = iv.select(motion_bound.lower_bound(times, iv) < min_dexterity)
+    lowest, samples = np.inf, 0
+    for depth in range(1, motion_bound.DEPTH + 1):
+        if len(iv) == 0:
+            break
+        mid = motion_bound.midpoints(iv)
+        f_mid = np.empty(len(iv))
+        for first in range(0, len(iv), _CHUNK_SAMPLES):
+            part = _check_samples(robot, trajectory, waypoint_poses, iv.seg[first:first + _CHUNK_SAMPLES],
+                                  mid[first:first + _CHUNK_SAMPLES], min_dexterity, det_ref)
+            samples += part.samples
+            if not part.ok:
+                return dataclasses.replace(part, samples=samples)
+            lowest = min(lowest, part.min_dexterity)
+            f_mid[first:first + _CHUNK_SAMPLES] = part.dexterity
+        iv = motion_bound.halves(times, iv, mid, f_mid)
+        bound = motion_bound.lower_bound(times, iv)
+        low = bound < min_dexterity
+        if depth == motion_bound.DEPTH and low.any():
+            i = int(np.argmax(low))
+            seg, s = int(iv.seg[i]), float(iv.lo[i])
+            t = times[seg] + s * (times[seg + 1] - times[seg])
+            return _Part(False, f"{_bound_reason(bound[i], min_dexterity)} {_where(t, seg, s)}", float("nan"),
+                         det_ref, samples)
+        iv = iv.select(low)
+    return _Part(True, "", float(lowest), det_ref, samples)
+
+
+def _bound_reason(bound: float, min_dexterity: float) -> str:
+    return (f"dexterity may fall below the minimum {min_dexterity:.4f} between samples (bound {bound:.6f} "
+            "at the smallest step)")
+
+
+def _check_samples(robot: Robot, trajectory: JointTrajectory, waypoint_poses: np.ndarray, seg: np.ndarray,
+                   s: np.ndarray, min_dexterity: float, det_ref) -> _Part:
+    """Check the samples at fractions ``s`` of segments ``seg`` (both (m,)), all at once, in the order of checks."""
+    times_all = trajectory.times
+    T = len(times_all)
     nxt = np.minimum(seg + 1, T - 1)
     times = times_all[seg] + s * (times_all[nxt] - times_all[seg])
     joints = trajectory.sample(times).positions if T > 1 else trajectory.positions[:1]
@@ -217,7 +277,7 @@ def _check_segments(robot: Robot, trajectory: JointTrajectory, waypoint_poses: n
         i, j = np.argwhere(outside)[0]
         return refuse(int(i), f"{robot.config.joint_names[j]} = {joints[i, j]:.4f} leaves its limits "
                               f"[{lower[j]:.4f}, {upper[j]:.4f}]")
-    return _Part(True, "", float(f.min()), float(ref), len(times))
+    return _Part(True, "", float(f.min()), float(ref), len(times), f)
 
 
 def pose_distance_to_segment(pose, a, b, characteristic_length: float) -> float:
@@ -240,8 +300,8 @@ _REASONS = {_FK: "the motion cannot be assembled (forward kinematics fails)",
 def _rules(robot: Robot, substeps: int, min_dexterity: float) -> CheckRules:
     n = max(int(substeps), 1)
     lower, upper = robot.config.joint_limits()
-    return CheckRules(n, max(_CHUNK_SAMPLES // n, 1), float(min_dexterity), BRANCH_TOLERANCE, _MODE_TOLERANCE,
-                      tuple(float(v) for v in lower), tuple(float(v) for v in upper))
+    return CheckRules(n, max(_CHUNK_SAMPLES // n, 1), _CHUNK_SAMPLES, float(min_dexterity), BRANCH_TOLERANCE,
+                      _MODE_TOLERANCE, tuple(float(v) for v in lower), tuple(float(v) for v in upper))
 
 
 def _check_motion_compiled(robot: Robot, trajectory: JointTrajectory, start_pose, min_dexterity: float,
@@ -280,6 +340,8 @@ def _reason(robot: Robot, out, rules: CheckRules) -> str:
     """Why the kernel refused (its Refusal ``out``), as the reference words it."""
     if out.code == _DEXTERITY:
         return f"dexterity {out.value:.4f} is below the minimum {rules.min_dexterity:.4f}"
+    if out.code == _BOUND:
+        return _bound_reason(out.value, rules.min_dexterity)
     if out.code == _LIMITS:
         j = int(out.joint)
         return (f"{robot.config.joint_names[j]} = {out.value:.4f} leaves its limits "
@@ -295,7 +357,7 @@ def warm_up() -> float:
     q = np.zeros((2, 6))
     geo = warm_up_geometry()
     _assemble_kernel(q, 0.0, 0.0, 0.0, geo, np.full((2, 3), np.nan))
-    rules = CheckRules(2, 2, 0.0, BRANCH_TOLERANCE, _MODE_TOLERANCE, (-1.0,) * 6, (1.0,) * 6)
+    rules = CheckRules(2, 2, 4, 0.0, BRANCH_TOLERANCE, _MODE_TOLERANCE, (-1.0,) * 6, (1.0,) * 6)
     for degree in (1, 3, 5):
         _check_kernel(np.array([0.0, 1.0]), q, q, q, degree, np.zeros((2, 3)), geo, rules)
     return time.perf_counter() - t0

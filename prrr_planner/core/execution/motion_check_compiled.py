@@ -22,10 +22,13 @@ from ..kinematics.compiled import (
     platform_joint,
     wrap_angle,
 )
+from .motion_bound import DEPTH
+from .motion_bound_compiled import HI, LO, SEG, first_intervals, halves, lower_bound
 
-# Refusal codes of _check_kernel, in the reference's order of checks within a chunk (_NONE: no refusal).
+# Refusal codes of _check_kernel, in the reference's order of checks within a chunk (_NONE: no refusal);
+# _BOUND: the dexterity bound between samples is below the minimum at the smallest step (after all checks).
 _FK, _BRANCH, _UNREACHABLE, _MODE, _TYPE_TWO, _DEXTERITY, _LIMITS = range(1, 8)
-_NONE = 8
+_NONE, _BOUND = 8, 9
 
 
 class CheckRules(NamedTuple):
@@ -34,6 +37,7 @@ class CheckRules(NamedTuple):
     Attributes
     ----------
     substeps : samples per segment.          per_chunk : segments per chunk (the reference's chunks).
+    chunk_samples : samples per chunk of a bisection round (the reference's chunks there).
     min_dexterity : the lowest dexterity allowed.
     branch_tolerance : m in (x, y, L·φ).     mode_tolerance : rad.
     lower, upper : joint limits, 6 floats each (λ [m], then θ [rad]).
@@ -41,6 +45,7 @@ class CheckRules(NamedTuple):
 
     substeps: int
     per_chunk: int
+    chunk_samples: int
     min_dexterity: float
     branch_tolerance: float
     mode_tolerance: float
@@ -53,9 +58,9 @@ class Refusal(NamedTuple):
 
     Attributes
     ----------
-    code : 0 or _FK ... _LIMITS.     t : time of the refused sample, s.
+    code : 0 or _FK ... _LIMITS, _BOUND.     t : time of the refused sample (or interval's start), s.
     seg : its segment.               s : its fraction of the segment.
-    value : the dexterity or joint value refused (NaN otherwise).     joint : the joint index (-1 otherwise).
+    value : the dexterity, bound or joint value refused (NaN otherwise).     joint : the joint index (-1 otherwise).
     lowest : the lowest dexterity of a safe motion (NaN otherwise).   samples : samples checked.
     """
 
@@ -259,8 +264,10 @@ def _where(idx, first, inner, n, T):
 
 
 @jit
-def _check_chunk(times, positions, velocities, accelerations, degree, wp, first, geo, rules, ref, ref_known):
+def _check_chunk(times, positions, velocities, accelerations, degree, wp, first, geo, rules, ref, ref_known, dex):
     """Check the samples of segments first .. first + per_chunk (and the final waypoint if they are the last).
+
+    The dexterity of every safe sample goes into ``dex``, indexed as the whole motion's samples.
 
     Returns (code, sample of the refusal, its dexterity or joint value, joint, lowest dexterity, samples,
     det A sign reference, whether it is known): the lowest refusal code any sample has, at the first
@@ -281,6 +288,8 @@ def _check_chunk(times, positions, velocities, accelerations, degree, wp, first,
             ref, ref_known = sign, True
         if code == 0 or code >= _DEXTERITY:
             lowest = min(lowest, f)
+        if code == 0:
+            dex[first * n + idx] = f
         if code != 0 and code < best:
             best, at, best_value, best_joint = code, idx, value, joint
     return best, at, best_value, best_joint, lowest, count, ref, ref_known
@@ -291,9 +300,10 @@ def _check_kernel(times, positions, velocities, accelerations, degree, wp, geo, 
     """:func:`check_motion`'s loop over chunks and :func:`_check_segments`, one sample at a time: a Refusal."""
     T = times.shape[0]
     lowest, ref, ref_known, samples, first = np.inf, np.nan, False, 0, 0
+    dex = np.empty((T - 1) * rules.substeps + 1)
     while first < T - 1:
         code, at, value, joint, chunk_min, count, ref, ref_known = _check_chunk(
-            times, positions, velocities, accelerations, degree, wp, first, geo, rules, ref, ref_known)
+            times, positions, velocities, accelerations, degree, wp, first, geo, rules, ref, ref_known, dex)
         samples += count
         if code > _TYPE_TWO and ref_known and ref == 0.0:
             # Reference: "flip.any() or ref == 0" at argmax(flip), i.e. sample 0 when nothing flips.
@@ -305,4 +315,45 @@ def _check_kernel(times, positions, velocities, accelerations, degree, wp, geo, 
             return Refusal(code, t, sg, s, value, joint, np.nan, samples)
         lowest = min(lowest, chunk_min)
         first += rules.per_chunk
+    out = _bisect(times, positions, velocities, accelerations, degree, wp, geo, rules, dex, ref)
+    return Refusal(out.code, out.t, out.seg, out.s, out.value, out.joint, min(lowest, out.lowest),
+                   samples + out.samples)
+
+
+@jit
+def _bisect(times, positions, velocities, accelerations, degree, wp, geo, rules, dex, ref):
+    """The reference's ``_bisect``: check the midpoints of the unproven intervals round by round (a Refusal)."""
+    rows = np.empty((dex.shape[0] - 1, 6))
+    count = first_intervals(times, dex, rules.substeps, rules.min_dexterity, rows)
+    lowest, samples, chunk = np.inf, 0, rules.chunk_samples
+    q = np.empty(6)
+    for depth in range(1, DEPTH + 1):
+        if count == 0:
+            break
+        mid, f_mid = np.empty(count), np.empty(count)
+        best, at, best_value, best_joint = _NONE, -1, np.nan, -1
+        for i in range(count):
+            sg = int(rows[i, SEG])
+            mid[i] = 0.5 * (rows[i, LO] + rows[i, HI])
+            _sample(times, positions, velocities, accelerations, degree,
+                    times[sg] + mid[i] * (times[sg + 1] - times[sg]), q)
+            code, value, joint, f, _ = _check_sample(q, wp, sg, sg + 1, mid[i], geo, rules, ref, True, False)
+            f_mid[i] = f
+            if code == 0:
+                lowest = min(lowest, f)
+            elif code < best:
+                best, at, best_value, best_joint = code, i, value, joint
+            if (i + 1) % chunk == 0 or i + 1 == count:          # the end of one of the reference's chunks
+                samples += i % chunk + 1
+                if best != _NONE:
+                    sg = int(rows[at, SEG])
+                    return Refusal(best, times[sg] + mid[at] * (times[sg + 1] - times[sg]), sg, mid[at],
+                                   best_value, best_joint, np.nan, samples)
+        out = np.empty((2 * count, 6))
+        kept = halves(times, rows, count, mid, f_mid, rules.min_dexterity, out)
+        if depth == DEPTH and kept > 0:
+            sg, s = int(out[0, SEG]), out[0, LO]
+            return Refusal(_BOUND, times[sg] + s * (times[sg + 1] - times[sg]), sg, s, lower_bound(times, out[0]),
+                           -1, np.nan, samples)
+        rows, count = out, kept
     return Refusal(0, np.nan, -1, np.nan, np.nan, -1, lowest, samples)
