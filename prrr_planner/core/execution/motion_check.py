@@ -11,8 +11,11 @@ waypoint poses, and requires along the whole motion:
 * dexterity at least ``min_dexterity`` and every joint within its limits.
 
 With waypoints at most δ apart in (x, y, L·φ) and ``substeps`` samples per segment, the motion is
-checked every δ/substeps or finer; a singularity between two samples would need dexterity to fall
-from above ``min_dexterity`` to 0 within that distance.
+checked every δ/substeps or finer. Between samples the dexterity is bounded, not assumed
+(:mod:`~prrr_planner.core.execution.motion_bound`): where its Lipschitz bound could reach below
+``min_dexterity`` the interval is bisected, every new sample checked like the others, and an interval
+still unproven at the smallest step is refused; a singularity between two samples (dexterity 0) is
+one such dip. Far from the minimum this adds no sample.
 
 Both functions run compiled kernels (numba, ``nogil``: a controller's validation thread leaves the
 interpreter to its timers meanwhile) when numba is available, and the numpy reference otherwise
