@@ -18,6 +18,7 @@
     cartesian_speed_mps: 0.1
     reconfiguration_speed_mps: 0.05
     min_dexterity: 0.05           # plans and reconfigurations below this are refused
+    stroke_margin_m: 0.005        # the planned q_r keeps this far inside both stroke ends [m]
     motion_substeps: 4            # samples of the continuous motion checked between waypoints
     reconfiguration_budget_ms: 50.0   # search for a safe reconfiguration when no straight line is safe
     takeover_lead_ms: 100.0       # a new trajectory takes over this long after it is planned

@@ -77,7 +77,8 @@ def motion_for_plan(planner, plan, start: RobotState, motion: MotionSettings | N
         return Motion(plan, None, None, False, "no joint limits: add joint_limits (max_velocity, max_acceleration "
                                                "per joint) to robot.yaml or the planner's parameters")
     result = build_trajectory(robot, plan, start, motion, limits=limits, min_dexterity=min_dex,
-                              spacing=planner.map.delta, compiled=compiled)
+                              spacing=planner.map.delta, compiled=compiled,
+                              stroke_margin=planner.settings.stroke_margin)
     reconf = result.reconfiguration
     if not result.success:
         return Motion(plan, None, None, False, result.message, reconf)

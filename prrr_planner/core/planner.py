@@ -45,6 +45,11 @@ class PlannerSettings:
     seed : seed of the optimizer's numpy Generator; the same seed gives the same plan.
     phi_tolerance : trajectory points turned more than this from the map's φ₀ are optimization points.
     min_dexterity : plans whose F over the whole path is below this are refused.
+    stroke_margin : q_r keeps this far inside both ends of every free actuator's stroke, m (robot.yaml
+        ``stroke``): the optimizer searches the strokes shrunk by it, and the reconfiguration's search
+        samples the λ within them too. 5 mm by default: room for a real servo's following error,
+        overshoot and homing repeatability before its end stop. The motion check still enforces the
+        strokes themselves. 0 plans on the whole strokes.
     max_poses : longest accepted input path (poses), to bound the work per request.
     max_path_length : longest accepted path, m (100 m = 20,000 trajectory points at δ = 5 mm); bounds
         the resampled path, and with it the path cover's memory and time, whatever the pose count.
@@ -67,6 +72,7 @@ class PlannerSettings:
     seed: int | None = 0
     phi_tolerance: float = 1e-3
     min_dexterity: float = 0.0
+    stroke_margin: float = 0.005
     max_poses: int = 10_000
     max_path_length: float = 100.0
     spacing: float | None = None
@@ -87,6 +93,8 @@ class PlannerSettings:
             problems.append(f"stagnation must be a positive integer or None, got {self.stagnation!r}")
         if not 0.0 <= self.min_dexterity <= 1.0:
             problems.append(f"min_dexterity must be in [0, 1], got {self.min_dexterity!r}")
+        if not (self.stroke_margin >= 0 and np.isfinite(self.stroke_margin)):
+            problems.append(f"stroke_margin must be a finite length >= 0 m, got {self.stroke_margin!r}")
         if not self.phi_tolerance >= 0:
             problems.append(f"phi_tolerance must be >= 0 rad, got {self.phi_tolerance!r}")
         if int(self.max_poses) != self.max_poses or self.max_poses < 2:
@@ -269,6 +277,21 @@ class RedundancyPlanner:
         pose = np.asarray(state.pose, dtype=np.float64).reshape(1, 3)
         return float(self.robot.singularity_side(pose, np.asarray(state.joints, dtype=np.float64)[:3])[0])
 
+    def search_box(self) -> np.ndarray:
+        """(r, 2) the box of q_r the optimizer searches: the free actuators' strokes, ``stroke_margin`` inside, m."""
+        box = self.robot.stroke_bounds()
+        return np.column_stack([box[:, 0] + self.settings.stroke_margin, box[:, 1] - self.settings.stroke_margin])
+
+    def _no_room(self) -> str:
+        """Why the stroke margin leaves no q_r to search ('' if it leaves some)."""
+        box, strokes = self.search_box(), self.robot.stroke_bounds()
+        for i, chain in enumerate(self.robot.free_actuators):
+            if box[i, 0] > box[i, 1]:
+                return (f"stroke_margin = {self.settings.stroke_margin:g} m leaves no room in the stroke of "
+                        f"{self.robot.config.joint_names[chain]} [{strokes[i, 0]:g}, {strokes[i, 1]:g}] m "
+                        "(at most half the shortest stroke)")
+        return ""
+
     def _optimization_points(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(optimization points (K, 3), their radii ρ (K,), m): the map's cover (Sec. III-B) or every point."""
         if not VARIANTS[self.settings.variant].reduced_points:
@@ -288,9 +311,10 @@ class RedundancyPlanner:
         if s.compiled and not self.compiled:
             jit.use_compiled(True)                 # numba is missing: one warning for the package
         if self.compiled:
-            return spso_compiled.optimize_path(self.robot, points, early=early, side=side, **stops)
+            return spso_compiled.optimize_path(self.robot, points, early=early, side=side, bounds=self.search_box(),
+                                               **stops)
         objective = PathObjective(self.robot, points, early=early, block_growth=s.block_growth, side=side)
-        return spso(objective, self.robot.stroke_bounds(), bounded=objective.bounded, **stops)
+        return spso(objective, self.search_box(), bounded=objective.bounded, **stops)
 
     def plan(self, poses, start=None) -> Plan:
         """Plan q_r for a path of poses (N, 3) = (x [m], y [m], φ [rad]); never raises on bad input.
@@ -309,6 +333,9 @@ class RedundancyPlanner:
         s = self.settings
         p, reason = self.validate(poses)
         if p is None:
+            return self._refuse(reason, start_time)
+        reason = self._no_room()
+        if reason:
             return self._refuse(reason, start_time)
         side = 0.0
         if start is not None:

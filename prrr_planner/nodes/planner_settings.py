@@ -38,6 +38,8 @@ PARAMETERS = {
                                        to="motion.reconfiguration_speed"),
     "min_dexterity": Param(0.05, "motions below this dexterity anywhere are refused [0..1]", 0.0, 1.0,
                            to="planner.min_dexterity"),
+    "stroke_margin_m": Param(0.005, "the planned actuators q_r keep this far inside both ends of their strokes "
+                                    "[m]", 0.0, 0.1, to="planner.stroke_margin"),
     "motion_substeps": Param(4, "samples of the continuous motion checked between waypoints", 1, 100,
                              to="motion.substeps"),
     "reconfiguration_budget_ms": Param(50.0, "time for the search of a safe reconfiguration when no straight "

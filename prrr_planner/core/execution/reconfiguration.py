@@ -151,7 +151,7 @@ def _refused(message: str, t0: float, search_s: float = 0.0, nodes: int = 0) -> 
 
 def search(robot: Robot, start_pose, start_lambdas, goal_pose, goal_lambdas, *, spacing: float,
            min_dexterity: float, time_budget: float = 0.05, rng=None, max_iterations: int | None = None,
-           compiled: bool | None = None) -> Reconfiguration:
+           compiled: bool | None = None, stroke_margin: float = 0.0) -> Reconfiguration:
     """A safe motion from (start pose, start λ) to (goal pose, goal λ), or why there is none.
 
     Parameters
@@ -167,6 +167,8 @@ def search(robot: Robot, start_pose, start_lambdas, goal_pose, goal_lambdas, *, 
         ends by this rule, not by the clock, is reproducible on any machine.
     compiled : check edges with the compiled kernel (None: when numba is available, see
         :func:`~prrr_planner.core.jit.use_compiled`) or with numpy; the same verdicts.
+    stroke_margin : the search samples the free λ this far inside their strokes, m (the planner's
+        margin of q_r); the edges are still checked against the strokes themselves.
 
     Returns
     -------
@@ -194,7 +196,8 @@ def search(robot: Robot, start_pose, start_lambdas, goal_pose, goal_lambdas, *, 
         return Reconfiguration(c[:, :3], c[:, 3:], True, name, name, time.perf_counter() - t0)
     # 2. RRT-Connect in (x, y, φ, λ), then a greedy shortcut.
     t1 = time.perf_counter()
-    path, nodes = _rrt_connect(robot, edges, a, b, np.random.default_rng(rng), t0 + time_budget, max_iterations)
+    path, nodes = _rrt_connect(robot, edges, a, b, np.random.default_rng(rng), t0 + time_budget, max_iterations,
+                               stroke_margin)
     if path is None:
         return _refused(refusal + "; ".join(worst) + "; no safe motion found by the search in "
                         f"{(time.perf_counter() - t1) * 1e3:.1f} ms ({nodes} configurations)",
@@ -260,26 +263,26 @@ def _why(robot: Robot, c: np.ndarray, side: float, min_dexterity: float) -> str:
     return f"dexterity {f[0]:.4f}"
 
 
-def _box(robot: Robot, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Sampling box (lo, hi) (6,) of the RRT: workspace, φ around the ends, strokes of the free λ."""
+def _box(robot: Robot, a: np.ndarray, b: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """Sampling box (lo, hi) (6,) of the RRT: workspace, φ around the ends, strokes of the free λ (margin inside)."""
     cfg = robot.config
     (x0, x1), (y0, y1) = cfg.workspace
     lo = np.r_[x0, y0, min(a[2], b[2]) - _PHI_MARGIN, np.minimum(a[3:], b[3:])]
     hi = np.r_[x1, y1, max(a[2], b[2]) + _PHI_MARGIN, np.maximum(a[3:], b[3:])]
     for i in robot.free_actuators:
-        lo[3 + i], hi[3 + i] = cfg.stroke_min[i], cfg.stroke_max[i]
+        lo[3 + i], hi[3 + i] = cfg.stroke_min[i] + margin, cfg.stroke_max[i] - margin
     return lo, hi
 
 
 def _rrt_connect(robot: Robot, edges: _Edges, a: np.ndarray, b: np.ndarray, rng: np.random.Generator,
-                 deadline: float, max_iterations: int | None) -> tuple[list[np.ndarray] | None, int]:
+                 deadline: float, max_iterations: int | None, margin: float) -> tuple[list[np.ndarray] | None, int]:
     """RRT-Connect from a to b: (vertices of a safe polyline a ↦ b, or None; configurations in the trees).
 
     Each iteration extends one tree a step towards a random configuration (up to its last safe
     sample), then connects the other tree to the new node along one straight segment (up to its last
     safe sample); then the trees swap roles.
     """
-    lo, hi = _box(robot, a, b)
+    lo, hi = _box(robot, a, b, margin)
     w = edges.weights
     trees = [_Tree(a, w), _Tree(b, w)]
     iteration = 0

@@ -250,7 +250,8 @@ def waypoint_poses(robot: Robot, positions: np.ndarray, source: np.ndarray, pose
 
 
 def build_trajectory(robot: Robot, plan, start, settings: MotionSettings, *, limits: JointLimits,
-                     min_dexterity: float, spacing: float = 0.005, compiled: bool | None = None) -> TrajectoryResult:
+                     min_dexterity: float, spacing: float = 0.005, compiled: bool | None = None,
+                     stroke_margin: float = 0.0) -> TrajectoryResult:
     """Stop (if moving), reconfiguration, path: all six joints, timed as fast as ``limits`` allow.
 
     Parameters
@@ -267,6 +268,7 @@ def build_trajectory(robot: Robot, plan, start, settings: MotionSettings, *, lim
     spacing : largest step between reconfiguration samples, m.
     compiled : the compiled kernels (reconfiguration edges, timing) or the numpy reference (None: when
         numba is available).
+    stroke_margin : the reconfiguration's search keeps the free λ this far inside their strokes, m.
 
     Each part (the reconfiguration, the path) is timed from rest to rest and split at corners
     (:func:`pieces_at_corners`); the waypoints carry positions, velocities and accelerations, so the
@@ -283,7 +285,7 @@ def build_trajectory(robot: Robot, plan, start, settings: MotionSettings, *, lim
         rest_pose, rest_joints = stop.poses[-1], stop.positions[-1]
     reconf = search(robot, rest_pose, rest_joints[:3], path_poses[0], lam, spacing=spacing,
                     min_dexterity=min_dexterity, time_budget=settings.reconfiguration_budget, rng=settings.seed,
-                    **({} if compiled is None else {"compiled": compiled}))
+                    stroke_margin=stroke_margin, **({} if compiled is None else {"compiled": compiled}))
     if not reconf.success:
         return TrajectoryResult(None, reconf.message, reconf)
     poses = np.vstack([reconf.poses, path_poses[1:]])

@@ -213,11 +213,12 @@ def _spso_kernel(rng, lo, hi, size, budget, has_target, target, time_budget, sta
 
 def optimize_path(robot: Robot, points, *, early: bool, swarm_size: int = 40, max_evaluations: int | None = None,
                   target: float | None = None, time_budget: float | None = None, stagnation: int | None = None,
-                  stagnation_tol: float = 0.0, informants: int = 3, rng=None, side: float = 0.0) -> SPSOResult:
-    """Minimise -F(O, q_r) over the robot's stroke box with the compiled SPSO-2011.
+                  stagnation_tol: float = 0.0, informants: int = 3, rng=None, side: float = 0.0,
+                  bounds=None) -> SPSOResult:
+    """Minimise -F(O, q_r) over the robot's stroke box (or ``bounds``) with the compiled SPSO-2011.
 
     Same result as ``spso(PathObjective(robot, points, early=early, block_growth=1),
-    robot.stroke_bounds(), bounded=early, ...)`` with the same arguments and generator state.
+    bounds or robot.stroke_bounds(), bounded=early, ...)`` with the same arguments and generator state.
 
     Parameters
     ----------
@@ -227,6 +228,7 @@ def optimize_path(robot: Robot, points, *, early: bool, swarm_size: int = 40, ma
     swarm_size, max_evaluations, target, time_budget, stagnation, stagnation_tol, informants, rng :
         as for :func:`~prrr_planner.core.optimize.spso.spso` (``target`` on -F, ``time_budget`` in s).
     side : accepted sign of det A (+1, -1) or 0 for either, as in :meth:`Robot.objective_from_state`.
+    bounds : (r, 2) the box of q_r searched, m; None for ``robot.stroke_bounds()``.
 
     Returns
     -------
@@ -237,8 +239,8 @@ def optimize_path(robot: Robot, points, *, early: bool, swarm_size: int = 40, ma
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if len(pts) == 0:
         raise ValueError("optimize_path needs at least one optimization point")
-    lo, hi, size, budget = check_arguments(robot.stroke_bounds(), swarm_size, max_evaluations, target,
-                                           time_budget, stagnation)
+    box = robot.stroke_bounds() if bounds is None else bounds
+    lo, hi, size, budget = check_arguments(box, swarm_size, max_evaluations, target, time_budget, stagnation)
     rng = np.random.default_rng(rng)
     p_link = 1.0 - (1.0 - 1.0 / size) ** informants
     geo = kernel_geometry(robot)
