@@ -24,7 +24,7 @@ def home(robot):
     return pose, np.zeros(3), robot.inverse_kinematics(pose[None], np.zeros(3)).theta[0]
 
 
-def assert_safe(robot, r, start, goal, side):
+def assert_safe(robot, r, start, goal, side, min_dexterity=MIN_DEX):
     """Steps ≤ spacing in (x, y, L·φ) and in λ, the ends exact, every sample safe by the numpy criterion."""
     L = robot.config.characteristic_length
     d = np.diff(np.hstack([r.poses, r.lambdas]), axis=0)
@@ -34,7 +34,7 @@ def assert_safe(robot, r, start, goal, side):
     np.testing.assert_allclose(np.r_[r.poses[-1], r.lambdas[-1]], np.r_[goal[0], goal[1]], atol=1e-12)
     st = robot.state(r.poses, r.lambdas)
     f, det = robot.dexterity_and_det_from_state(st)
-    assert st.feasible.all() and f.min() >= MIN_DEX and np.all(np.sign(det) == side)
+    assert st.feasible.all() and f.min() >= min_dexterity and np.all(np.sign(det) == side)
 
 
 class ShortPath:
@@ -167,3 +167,62 @@ def test_plan_motion_plans_on_the_robots_side(robot):
     assert m.success, m.message
     np.testing.assert_array_equal(m.plan.q_r, planner.plan(path, start).q_r)
     assert m.check.ok and m.check.min_dexterity >= MIN_DEX
+
+
+def _turned_past_pi(planner):
+    """The robot at rest after an ok path that turned it to φ = -3.2 (reported wrapped, +3.08), and a yaw-0 plan.
+
+    Turning to φ = 0 the short way (-3.08 rad) continues past -π; the way back (+3.2 rad) is the way it came.
+    """
+    from prrr_planner.core.motion import RobotState
+    pose, lam, theta = home(planner.robot)
+    yaw = np.angle(np.exp(1j * np.linspace(-3.0, -3.2, 20)))
+    first = planner.plan_motion(np.column_stack([np.linspace(0.7, 0.73, 20), np.full(20, 0.4), yaw]),
+                                RobotState(pose, np.r_[lam, theta]))
+    assert first.success, first.message
+    end = first.trajectory.poses[-1].copy()
+    assert end[2] == pytest.approx(-3.2, abs=1e-6)
+    end[2] = np.angle(np.exp(1j * end[2]))
+    start = RobotState(end, first.trajectory.positions[-1])
+    path = np.array([[0.7, 0.4, 0.0], [0.72, 0.4, 0.0]])
+    return start, path, planner.plan(path, start)
+
+
+@pytest.fixture(scope="module")
+def planner_002():
+    from conftest import ROBOT_YAML, ROOT
+
+    from prrr_planner.core.planner import RedundancyPlanner
+    return RedundancyPlanner.from_files(ROBOT_YAML, ROOT / "config" / "maps" / "radius_map_r3.npz",
+                                        time_budget=None, seed=3, min_dexterity=0.02)
+
+
+def test_a_robot_turned_past_pi_turns_back_the_long_way(planner_002):
+    """Issue 17: no motion turns the short way within the search's limit; the long way round is safe."""
+    robot = planner_002.robot
+    start, path, plan = _turned_past_pi(planner_002)
+    assert plan.success, plan.message
+    kw = {"spacing": planner_002.map.delta, "min_dexterity": 0.02, "max_iterations": 0, "rng": 0}
+    r = search(robot, start.pose, start.joints[:3], plan.trajectory_points[0], plan.lambdas, **kw)
+    assert r.success and r.long_way and r.method == "together", r.message
+    assert "turning the long way (+3.200 rad)" in r.message
+    assert r.poses[-1, 2] - r.poses[0, 2] == pytest.approx(3.2, abs=1e-6)      # back the way it came
+    side = robot.singularity_side(start.pose[None], start.joints[:3])[0]
+    goal = (plan.trajectory_points[0] + [0.0, 0.0, 2 * np.pi], plan.lambdas)
+    assert_safe(robot, r, (start.pose, start.joints[:3]), goal, side, min_dexterity=0.02)
+    # Built and checked as the robot runs it (a budget too short for any search): the long way, safe.
+    from prrr_planner.core.motion import motion_for_plan
+    m = motion_for_plan(planner_002, plan, start, MotionSettings(reconfiguration_budget=1e-4))
+    assert m.success, m.message
+    assert "turning the long way" in m.message and m.reconfiguration.long_way
+    assert np.abs(np.diff(m.trajectory.poses[:, 2])).max() < 0.1                # no 2π jump onto the path
+    assert abs(np.angle(np.exp(1j * (m.check.end_pose[2] - path[-1, 2])))) < 1e-6
+
+
+def test_a_refusal_says_both_turn_directions_were_tried(robot):
+    start = home(robot)
+    r = search(robot, start[0], start[1], *AROUND, spacing=SPACING, min_dexterity=MIN_DEX, max_iterations=0, rng=0)
+    assert not r.success and not r.long_way
+    short, long = r.message.split("; turning the long way")
+    assert "turning the short way (+1.305 rad): together: dexterity" in short and "search" in short
+    assert long.startswith(" (-4.978 rad): together:") and "no safe motion found by the search" in long

@@ -6,7 +6,9 @@ every λ_i in its stroke, the same working mode and the same sign of det A as at
 or type-two singularity crossed) and the dexterity at least ``min_dexterity`` (and > 0).
 
 :func:`search` tries the straight lines first (together, actuators first, platform first), then
-RRT-Connect (Kuffner & LaValle 2000) with a greedy shortcut, within a wall-clock budget. Every edge
+RRT-Connect (Kuffner & LaValle 2000) with a greedy shortcut, within a wall-clock budget, the platform
+turning the short way; if that finds nothing, the same with the platform turning the long way round
+(the other direction: a robot that turned past ±π can still turn back the way it came). Every edge
 is checked by dense sampling: steps ≤ ``spacing`` in the pose metric (x, y, L·φ) and in λ (Euclidean
 norms), the spacing of the trajectory's waypoints, which the downstream check of the executed motion
 (:mod:`~prrr_planner.core.execution.motion_check`) samples finer still. The result is densified to the same
@@ -23,6 +25,7 @@ Example
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -53,8 +56,10 @@ class Reconfiguration:
     method : 'together', 'actuators first', 'platform first' or 'search' ('' if none).
     message : a summary, or why there is no motion.
     elapsed_s : wall time, s.
-    search_s : wall time of the search after the straight lines failed, s (0 if not needed).
-    nodes : configurations in both RRT trees (0 if not needed).
+    search_s : wall time of the searches after the straight lines failed, s (0 if not needed).
+    nodes : configurations in the RRT trees (0 if not needed).
+    long_way : the platform turns the long way round (2π less the short turn, the other direction):
+        no motion turning the short way was found.
     """
 
     poses: np.ndarray
@@ -65,6 +70,7 @@ class Reconfiguration:
     elapsed_s: float
     search_s: float = 0.0
     nodes: int = 0
+    long_way: bool = False
 
 
 class _Edges:
@@ -154,17 +160,23 @@ def search(robot: Robot, start_pose, start_lambdas, goal_pose, goal_lambdas, *, 
            compiled: bool | None = None) -> Reconfiguration:
     """A safe motion from (start pose, start λ) to (goal pose, goal λ), or why there is none.
 
+    The platform turns the short way first (straight lines, then the search); if no motion turns
+    that way it tries the other way round (the long turn, 2π less the short one), straight lines
+    then the search, before it refuses.
+
     Parameters
     ----------
     robot : the robot.
-    start_pose, goal_pose : (3,) x, y [m], φ [rad]; the goal's φ is taken the short way round.
+    start_pose, goal_pose : (3,) x, y [m], φ [rad]; the goal's φ is reached the short way round, else the
+        long way (the returned poses then end at the goal's φ ± 2π).
     start_lambdas, goal_lambdas : (3,) λ, m.
     spacing : largest step between samples in (x, y, L·φ) and in λ, m (the map's δ).
     min_dexterity : lowest dexterity allowed anywhere along the motion (it is also kept > 0).
-    time_budget : wall-clock budget of the whole search, s (default 50 ms, the online budget).
+    time_budget : wall-clock budget of the search of each turn direction, s (default 50 ms, the online
+        budget); the long way is searched only when the short way found nothing.
     rng : seed or ``numpy.random.Generator`` of the RRT's samples.
-    max_iterations : RRT iterations at most (None: the time budget alone); a seeded search that
-        ends by this rule, not by the clock, is reproducible on any machine.
+    max_iterations : RRT iterations at most per turn direction (None: the time budget alone); a seeded
+        search that ends by this rule, not by the clock, is reproducible on any machine.
     compiled : check edges with the compiled kernel (None: when numba is available, see
         :func:`~prrr_planner.core.jit.use_compiled`) or with numpy; the same verdicts.
 
@@ -178,7 +190,8 @@ def search(robot: Robot, start_pose, start_lambdas, goal_pose, goal_lambdas, *, 
         raise ValueError(f"spacing must be > 0 m, got {spacing!r}")
     p0, p1 = np.asarray(start_pose, float).reshape(3), np.asarray(goal_pose, float).reshape(3).copy()
     l0, l1 = np.asarray(start_lambdas, float).reshape(3), np.asarray(goal_lambdas, float).reshape(3)
-    p1[2] = p0[2] + wrap_angle(p1[2] - p0[2])                        # turn the short way
+    turn = wrap_angle(p1[2] - p0[2])
+    p1[2] = p0[2] + turn                                             # turn the short way
     a, b = np.r_[p0, l0], np.r_[p1, l1]
     side = float(robot.singularity_side(p0[None], l0)[0])
     edges = _Edges(robot, side, min_dexterity, spacing, jit.use_compiled(compiled))
@@ -187,27 +200,56 @@ def search(robot: Robot, start_pose, start_lambdas, goal_pose, goal_lambdas, *, 
     why = _unsafe_ends(robot, p0, l0, p1, l1, side, ends)
     if why:
         return _refused(refusal + why, t0)
+    rng = np.random.default_rng(rng)
+    found, short_why, search_s, nodes = _one_way(robot, edges, a, b, rng, t0 + time_budget, max_iterations)
+    if found is not None or turn == 0.0:
+        return _finished(found, refusal + short_why, t0, search_s, nodes)
+    # The other way round: the same goal configuration (φ is 2π-periodic), turning 2π - |turn| the other way.
+    b_long = b.copy()
+    b_long[2] = p0[2] + turn - math.copysign(2.0 * math.pi, turn)
+    found, long_why, long_s, long_nodes = _one_way(robot, edges, a, b_long, rng, time.perf_counter() + time_budget,
+                                                   max_iterations)
+    if found is not None:
+        found = dataclasses.replace(found, message=f"{found.message}, turning the long way "
+                                                   f"({b_long[2] - p0[2]:+.3f} rad)", long_way=True)
+    return _finished(found, f"{refusal}turning the short way ({turn:+.3f} rad): {short_why}; turning the long way "
+                            f"({b_long[2] - p0[2]:+.3f} rad): {long_why}", t0, search_s + long_s, nodes + long_nodes)
+
+
+def _finished(found: Reconfiguration | None, refusal: str, t0: float, search_s: float,
+              nodes: int) -> Reconfiguration:
+    """``found`` with the whole call's figures, or the refusal."""
+    if found is None:
+        return _refused(refusal, t0, search_s, nodes)
+    return dataclasses.replace(found, elapsed_s=time.perf_counter() - t0, search_s=search_s, nodes=nodes)
+
+
+def _one_way(robot: Robot, edges: _Edges, a: np.ndarray, b: np.ndarray, rng: np.random.Generator,
+             deadline: float, max_iterations: int | None) -> tuple[Reconfiguration | None, str, float, int]:
+    """The straight lines a ↦ b, then RRT-Connect and a greedy shortcut until ``deadline`` (perf_counter, s).
+
+    Returns (the motion or None, why none was found, search time [s], configurations in the trees).
+    """
     # 1. Straight lines, in three orders.
     found, worst = _straight_lines(robot, edges, a, b)
     if found is not None:
         name, c = found
-        return Reconfiguration(c[:, :3], c[:, 3:], True, name, name, time.perf_counter() - t0)
+        return Reconfiguration(c[:, :3], c[:, 3:], True, name, name, 0.0), "", 0.0, 0
     # 2. RRT-Connect in (x, y, φ, λ), then a greedy shortcut.
     t1 = time.perf_counter()
-    path, nodes = _rrt_connect(robot, edges, a, b, np.random.default_rng(rng), t0 + time_budget, max_iterations)
+    path, nodes = _rrt_connect(robot, edges, a, b, rng, deadline, max_iterations)
     if path is None:
-        return _refused(refusal + "; ".join(worst) + "; no safe motion found by the search in "
-                        f"{(time.perf_counter() - t1) * 1e3:.1f} ms ({nodes} configurations)",
-                        t0, time.perf_counter() - t1, nodes)
-    path = _shortcut(edges, path, t0 + time_budget)
+        return None, ("; ".join(worst) + "; no safe motion found by the search in "
+                      f"{(time.perf_counter() - t1) * 1e3:.1f} ms ({nodes} configurations)"), \
+            time.perf_counter() - t1, nodes
+    path = _shortcut(edges, path, deadline)
     c = edges.densify(path)
-    if not edges.safe(c).all():                    # the compiled check disagrees at the bound (rounding)
-        return _refused("internal: the searched reconfiguration failed its final check", t0,
-                        time.perf_counter() - t1, nodes)
     search_s = time.perf_counter() - t1
+    if not edges.safe(c).all():                    # the compiled check disagrees at the bound (rounding)
+        return None, "internal: the searched reconfiguration failed its final check", search_s, nodes
     return Reconfiguration(c[:, :3], c[:, 3:], True, "search",
                            f"search: {len(path) - 1} straight pieces, {nodes} configurations, "
-                           f"{search_s * 1e3:.1f} ms", time.perf_counter() - t0, search_s, nodes)
+                           f"{search_s * 1e3:.1f} ms", 0.0), "", search_s, nodes
 
 
 def _unsafe_ends(robot: Robot, p0, l0, p1, l1, side: float, ends: np.ndarray) -> str:

@@ -286,7 +286,7 @@ def build_trajectory(robot: Robot, plan, start, settings: MotionSettings, *, lim
                     **({} if compiled is None else {"compiled": compiled}))
     if not reconf.success:
         return TrajectoryResult(None, reconf.message, reconf)
-    poses = np.vstack([reconf.poses, path_poses[1:]])
+    poses = np.vstack([reconf.poses, _whole_turns_on(path_poses[1:], reconf.poses[-1, 2] - path_poses[0, 2])])
     lams = np.vstack([reconf.lambdas, np.broadcast_to(lam, (len(path_poses) - 1, 3))])
     theta, ok = robot.ik_from_state(robot.state(poses, lams))
     if not ok.all():
@@ -315,6 +315,17 @@ def build_trajectory(robot: Robot, plan, start, settings: MotionSettings, *, lim
     # min_dexterity stays NaN: the motion check gives the lowest dexterity of the continuous motion.
     return TrajectoryResult(JointTrajectory(times, pos, vel, wp_poses, n_reconf, accelerations=acc),
                             f"{how}reconfiguration ({reconf.message}) then the path", reconf)
+
+
+def _whole_turns_on(poses: np.ndarray, offset: float) -> np.ndarray:
+    """``poses`` (n, 3) with φ shifted by the whole turns (2π) in ``offset`` [rad].
+
+    A reconfiguration that turned the long way ends at the path start's φ ± 2π; the path goes on from there.
+    """
+    turns = round(offset / (2.0 * np.pi))
+    if turns == 0:
+        return poses
+    return poses + [0.0, 0.0, 2.0 * np.pi * turns]
 
 
 def _outside_limits(robot: Robot, positions: np.ndarray) -> str:
