@@ -192,10 +192,10 @@ def search(robot: Robot, start_pose, start_lambdas, goal_pose, goal_lambdas, *, 
     l0, l1 = np.asarray(start_lambdas, float).reshape(3), np.asarray(goal_lambdas, float).reshape(3)
     turn = wrap_angle(p1[2] - p0[2])
     p1[2] = p0[2] + turn                                             # turn the short way
-    a, b = np.r_[p0, l0], np.r_[p1, l1]
-    side = float(robot.singularity_side(p0[None], l0)[0])
-    edges = _Edges(robot, side, min_dexterity, spacing, jit.use_compiled(compiled))
-    ends = edges.safe(np.vstack([a, b]))
+    a, b = np.concatenate([p0, l0]), np.concatenate([p1, l1])
+    compiled = jit.use_compiled(compiled)
+    side, ends = _ends(robot, a, b, min_dexterity, compiled)
+    edges = _Edges(robot, side, min_dexterity, spacing, compiled)
     refusal = f"reconfiguration from the current state to the path start is not safe (min dexterity {min_dexterity}): "
     why = _unsafe_ends(robot, p0, l0, p1, l1, side, ends)
     if why:
@@ -252,6 +252,24 @@ def _one_way(robot: Robot, edges: _Edges, a: np.ndarray, b: np.ndarray, rng: np.
                            f"{search_s * 1e3:.1f} ms", 0.0), "", search_s, nodes
 
 
+def _ends(robot: Robot, a: np.ndarray, b: np.ndarray, min_dexterity: float,
+          compiled: bool) -> tuple[float, tuple[bool, bool]]:
+    """(sign of det A at the start a (0: infeasible or singular), whether a and b (6,) are safe on that side).
+
+    What :meth:`Robot.singularity_side` and :meth:`_Edges.safe` say, in one evaluation of both ends.
+    """
+    if compiled:
+        side, start_ok, goal_ok = _ends_kernel(a, b, kernel_geometry(robot), float(min_dexterity))
+        return float(side), (bool(start_ok), bool(goal_ok))
+    st = robot.state(np.vstack([a[:3], b[:3]]), np.vstack([a[3:], b[3:]]))
+    f, det = robot.dexterity_and_det_from_state(st)
+    side = float(np.where(st.feasible[0] & (f[0] > 0), np.sign(det[0]), 0.0))
+    ok = st.feasible & (f >= min_dexterity) & (f > 0.0)
+    if side != 0.0:
+        ok &= det * side > 0.0
+    return side, (bool(ok[0]), bool(ok[1]))
+
+
 def _unsafe_ends(robot: Robot, p0, l0, p1, l1, side: float, ends: np.ndarray) -> str:
     """Why the start (p0, l0) or the goal (p1, l1) itself is not safe ('' if both are)."""
     if side == 0.0 or not ends[0]:
@@ -273,8 +291,8 @@ def _unsafe_ends(robot: Robot, p0, l0, p1, l1, side: float, ends: np.ndarray) ->
 def _straight_lines(robot: Robot, edges: _Edges, a: np.ndarray, b: np.ndarray):
     """The first safe straight line a ↦ b of three orders: ((name, samples (m, 6)) or None, why each failed)."""
     p0, l0, p1, l1 = a[:3], a[3:], b[:3], b[3:]
-    corners = {"together": [a, b], "actuators first": [a, np.r_[p0, l1], b],
-               "platform first": [a, np.r_[p1, l0], b]}
+    corners = {"together": [a, b], "actuators first": [a, np.concatenate([p0, l1]), b],
+               "platform first": [a, np.concatenate([p1, l0]), b]}
     worst = []
     for name, vertices in corners.items():
         least = _MIN_SEGMENTS if len(vertices) == 2 else 1
@@ -380,21 +398,42 @@ def _segment_prefix(a, b, n, geo, side, floor):
     :meth:`_Edges.safe`. Returns the count of safe samples before the first unsafe one (n + 1: all).
     """
     inv = 1.0 / n
-    ch = geo.chains
     for k in range(n + 1):
         t = k * inv
-        x = a[0] + t * (b[0] - a[0])
-        y = a[1] + t * (b[1] - a[1])
-        phi = a[2] + t * (b[2] - a[2])
-        lam = (a[3] + t * (b[3] - a[3]), a[4] + t * (b[4] - a[4]), a[5] + t * (b[5] - a[5]))
-        c, s = math.cos(phi), math.sin(phi)
-        pt = (platform_joint(ch[0], x, y, c, s), platform_joint(ch[1], x, y, c, s), platform_joint(ch[2], x, y, c, s))
-        f = objective(lam, pt, geo, side)
+        f = _criterion(a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2]),
+                       (a[3] + t * (b[3] - a[3]), a[4] + t * (b[4] - a[4]), a[5] + t * (b[5] - a[5])), geo, side)
         if not (f >= floor and f > 0.0):
             return k
     return n + 1
 
 
+@compiled_function(inline=True)
+def _criterion(x, y, phi, lam, geo, side):
+    """The penalised criterion (kinematics.compiled.objective) of the configuration (x, y, φ, λ 3-tuple)."""
+    ch = geo.chains
+    c, s = math.cos(phi), math.sin(phi)
+    pt = (platform_joint(ch[0], x, y, c, s), platform_joint(ch[1], x, y, c, s), platform_joint(ch[2], x, y, c, s))
+    return objective(lam, pt, geo, side)
+
+
+@compiled_function
+def _ends_kernel(a, b, geo, floor):
+    """(side, start safe, goal safe) of configurations a, b (6,), as :func:`_ends`.
+
+    The side is ±1 where the criterion at a is > 0 on that side of det A, else 0.
+    """
+    side = 0.0
+    for sign in (1.0, -1.0):
+        if _criterion(a[0], a[1], a[2], (a[3], a[4], a[5]), geo, sign) > 0.0:
+            side = sign
+            break
+    fa = _criterion(a[0], a[1], a[2], (a[3], a[4], a[5]), geo, side)
+    fb = _criterion(b[0], b[1], b[2], (b[3], b[4], b[5]), geo, side)
+    return side, fa >= floor and fa > 0.0, fb >= floor and fb > 0.0
+
+
 def warm_up() -> None:
     """Compile (first start) or load from the cache the edge check's kernel."""
-    _segment_prefix(np.zeros(6), np.ones(6), 2, warm_up_geometry(), 0.0, 0.0)
+    geo = warm_up_geometry()
+    _segment_prefix(np.zeros(6), np.ones(6), 2, geo, 0.0, 0.0)
+    _ends_kernel(np.zeros(6), np.ones(6), geo, 0.0)

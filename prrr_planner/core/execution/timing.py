@@ -401,10 +401,13 @@ def time_optimal(q, limits: JointLimits, *, s=None, max_path_speed=None, compile
 def warm_up() -> None:
     """Compile (first start) or load from the cache the timing kernels, with inputs of the real types."""
     from ..kinematics.limits import JOINT_NAMES, parse_joint_limits
-    from . import timing_quintic_compiled
+    from . import timed_motion_compiled, timing_quintic_compiled
     entry = {"max_velocity": 1.0, "max_acceleration": 1.0, "max_jerk": 10.0}
     limits = parse_joint_limits(dict.fromkeys(JOINT_NAMES, entry))
     q = np.outer(np.linspace(0.0, 0.05, 5), np.ones(6))
     for path in (q, q[:2]):
         timing = time_optimal(path, limits, compiled=True)
         timing_quintic_compiled.segment_peaks(timing.times, timing.positions, timing.velocities, timing.accelerations)
+    lims = _limit_arrays(limits)
+    poses = np.column_stack([np.linspace(0.0, 0.05, 5), np.zeros(5), np.zeros(5)])
+    timed_motion_compiled.timed_motion(poses, q, 2, 0.1, lims, lims, 0.1, 0.9)

@@ -345,10 +345,17 @@ def _timed_motion(robot: Robot, poses, positions, k: int, limits: JointLimits, s
     Waypoints 0..k are the reconfiguration (the rails at most ``reconfiguration_speed``), k.. the path.
     """
     L = robot.config.characteristic_length
+    reconf_limits = _capped(limits, settings.reconfiguration_speed)
+    if jit.use_compiled(compiled):         # the usual case in one compiled call; None where numpy goes another way
+        from .timed_motion_compiled import timed_motion
+        fast = timed_motion(poses, positions, k, L, _limit_triple(reconf_limits), _limit_triple(limits),
+                            settings.cartesian_speed, CORNER_COS)
+        if fast is not None:
+            times, q, v, a, src, n_reconf = fast
+            return times, q, v, a, waypoint_poses(robot, q, src, poses, compiled), n_reconf
     c = np.hstack([poses[:, :2], L * poses[:, 2:3], positions[:, :3]])
     parts = []
-    for sel, lim in ((np.arange(0, k + 1), _capped(limits, settings.reconfiguration_speed)),
-                     (np.arange(k, len(poses)), limits)):
+    for sel, lim in ((np.arange(0, k + 1), reconf_limits), (np.arange(k, len(poses)), limits)):
         moving = np.r_[True, np.any(np.diff(positions[sel], axis=0) != 0, axis=1)]
         sel = sel[moving]
         if len(sel) < 2:
@@ -369,6 +376,10 @@ def _timed_motion(robot: Robot, poses, positions, k: int, limits: JointLimits, s
     if len(parts) == 1:
         n_reconf = len(times) if parts[0][4][-1] == k else 1
     return times, q, v, a, waypoint_poses(robot, q, src, poses, compiled), n_reconf
+
+
+def _limit_triple(limits: JointLimits) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return limits.max_velocity, limits.max_acceleration, limits.max_jerk
 
 
 def _after_stop(stop, times, q, v, a, poses, n_reconf) -> tuple:
