@@ -20,6 +20,7 @@ import math
 import numpy as np
 
 from ..jit import jit
+from .motion_check_compiled import _assemble_kernel
 from .timing_compiled import refined_timing
 from .timing_jerk import JERK_SHARE
 from .timing_result import END_POINTS, MAX_ROUNDS, SLOW_DOWN, SWEEP_MARGIN, WIDTH
@@ -158,6 +159,24 @@ def timed_motion_kernel(poses, positions, k, length, reconf_limits, limits, cart
     times[n0:] = t1[1:] + t0[n0 - 1]
     q, v, a = np.vstack((q0, q1[1:])), np.vstack((v0, v1[1:])), np.vstack((a0, a1[1:]))
     return times, q, v, a, np.concatenate((s0, s1[1:])), n0, True
+
+
+@jit
+def inserted_poses(q, out, missing, first_pose, geo):
+    """Poses of the inserted waypoints ``missing`` (sorted) into ``out``, as trajectory.waypoint_poses (compiled).
+
+    Each run of consecutive inserted waypoints by forward kinematics from the known pose before it (the
+    path's first pose for a run at the start); rows of a run after one that does not converge stay NaN.
+    """
+    i, n = 0, len(missing)
+    while i < n:
+        j = i
+        while j + 1 < n and missing[j + 1] == missing[j] + 1:
+            j += 1
+        a, b = missing[i], missing[j]
+        x0 = out[a - 1] if a > 0 else first_pose
+        _assemble_kernel(q[a:b + 1], x0[0], x0[1], x0[2], geo, out[a:b + 1])
+        i = j + 1
 
 
 def timed_motion(poses, positions, k: int, length: float, reconf_limits, limits, cartesian_speed: float,

@@ -165,7 +165,10 @@ class TrajectoryResult:
 def _unwrap_from(theta: np.ndarray, start: np.ndarray) -> np.ndarray:
     """θ (T, 3) made continuous along the rows, with its first row the closest to ``start``."""
     first = start + wrap_angle(theta[0] - start)
-    return np.unwrap(np.vstack([first, theta]), axis=0)[1:]
+    p = np.vstack([first, theta])
+    if np.all(np.abs(np.diff(p, axis=0)) < np.pi):     # np.unwrap's result where no step needs a correction
+        return p[1:] + 0.0
+    return np.unwrap(p, axis=0)[1:]
 
 
 def pieces_at_corners(c: np.ndarray, corner: float = CORNER_COS) -> list[slice]:
@@ -234,13 +237,9 @@ def waypoint_poses(robot: Robot, positions: np.ndarray, source: np.ndarray, pose
         return out
     if jit.use_compiled(compiled):
         from ..kinematics.geometry import kernel_geometry
-        from .motion_check_compiled import _assemble_kernel
-        geo, q = kernel_geometry(robot), np.ascontiguousarray(positions, dtype=np.float64)
-        runs = np.split(missing, np.flatnonzero(np.diff(missing) > 1) + 1)
-        for run in runs:
-            x0 = out[run[0] - 1] if run[0] > 0 else poses[0]
-            _assemble_kernel(q[run[0]:run[-1] + 1], float(x0[0]), float(x0[1]), float(x0[2]), geo,
-                             out[run[0]:run[-1] + 1])
+        from .timed_motion_compiled import inserted_poses
+        inserted_poses(np.ascontiguousarray(positions, dtype=np.float64), out, missing,
+                       np.ascontiguousarray(poses[0], dtype=np.float64), kernel_geometry(robot))
         return out
     before = np.maximum.accumulate(np.where(known, np.arange(len(known)), 0))[missing]
     guess = np.where(known[before][:, None], out[before], poses[0])
