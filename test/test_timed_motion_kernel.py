@@ -133,3 +133,22 @@ def test_a_long_reconfiguration_and_speed_settings(monkeypatch, planner):
         fast, slow, used = _both(monkeypatch, planner, path, home, settings)
         assert fast.success and used, fast.message
         _assert_same(fast, slow)
+
+
+@pytest.mark.parametrize("mode", ["elbow_right", "elbow_left"])
+def test_waypoint_ik_is_the_numpy_ones(robot, mode):
+    """kinematics.compiled.inverse_kinematics_rows against Robot.ik_from_state(Robot.state(...)), bitwise."""
+    import dataclasses
+
+    from prrr_planner.core.kinematics.compiled import inverse_kinematics_rows
+    from prrr_planner.core.kinematics.geometry import kernel_geometry
+    from prrr_planner.core.kinematics.robot import Robot
+    turned = Robot(dataclasses.replace(robot.config, working_mode=mode))
+    rng = np.random.default_rng(4)
+    poses = np.column_stack([rng.uniform(0.0, 1.2, 5000), rng.uniform(0.0, 1.1, 5000), rng.uniform(-7.0, 7.0, 5000)])
+    lams = rng.uniform(-0.3, 0.6, (5000, 3))
+    ik = turned.ik_from_state(turned.state(poses, lams))
+    theta, ok = inverse_kinematics_rows(poses, lams, kernel_geometry(turned))
+    assert 0.2 < ok.mean() < 0.9                                   # both reachable and unreachable poses
+    np.testing.assert_array_equal(ok, ik.feasible)
+    assert theta.tobytes() == ik.theta.tobytes()

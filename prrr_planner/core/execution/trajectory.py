@@ -287,7 +287,7 @@ def build_trajectory(robot: Robot, plan, start, settings: MotionSettings, *, lim
         return TrajectoryResult(None, reconf.message, reconf)
     poses = np.vstack([reconf.poses, _whole_turns_on(path_poses[1:], reconf.poses[-1, 2] - path_poses[0, 2])])
     lams = np.vstack([reconf.lambdas, np.broadcast_to(lam, (len(path_poses) - 1, 3))])
-    theta, ok = robot.ik_from_state(robot.state(poses, lams))
+    theta, ok = _waypoint_joints(robot, poses, lams, compiled)
     if not ok.all():
         i = int(np.argmax(~ok))
         return TrajectoryResult(None, f"waypoint {i} at ({poses[i, 0]:.3f}, {poses[i, 1]:.3f}) m is unreachable",
@@ -314,6 +314,17 @@ def build_trajectory(robot: Robot, plan, start, settings: MotionSettings, *, lim
     # min_dexterity stays NaN: the motion check gives the lowest dexterity of the continuous motion.
     return TrajectoryResult(JointTrajectory(times, pos, vel, wp_poses, n_reconf, accelerations=acc),
                             f"{how}reconfiguration ({reconf.message}) then the path", reconf)
+
+
+def _waypoint_joints(robot: Robot, poses: np.ndarray, lams: np.ndarray, compiled) -> tuple[np.ndarray, np.ndarray]:
+    """θ (N, 3) of the waypoints (NaN where unreachable) and whether each is reachable (N,), by IK."""
+    if jit.use_compiled(compiled):
+        from ..kinematics.compiled import inverse_kinematics_rows
+        from ..kinematics.geometry import kernel_geometry
+        c = np.ascontiguousarray
+        return inverse_kinematics_rows(c(poses, dtype=np.float64), c(lams, dtype=np.float64), kernel_geometry(robot))
+    ik = robot.ik_from_state(robot.state(poses, lams))
+    return ik.theta, ik.feasible
 
 
 def _whole_turns_on(poses: np.ndarray, offset: float) -> np.ndarray:

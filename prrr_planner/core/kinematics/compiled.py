@@ -4,6 +4,7 @@ Each function is the numpy reference written out one scalar at a time, with the 
 same order, so that it rounds as the reference does:
 
 * :func:`platform_joint` and :func:`chain_state`: :meth:`Robot.platform_joints` and :meth:`Robot.chain_state`;
+* :func:`inverse_kinematics_rows`: :meth:`Robot.ik_from_state` of :meth:`Robot.state`, pose by pose;
 * :func:`dexterity_and_det`, :func:`det_a` and :func:`violation`: the criterion of
   :mod:`~prrr_planner.core.kinematics.criterion`;
 * :func:`objective`: :meth:`Robot.objective_from_state` at one point;
@@ -63,6 +64,30 @@ def chain_state(px, py, lam, ch, min_d2, negative_mode):
     ey = w * dy + sh * dx
     ok = (h2 >= 0.0) and (d2 > min_d2) and (lam >= ch.stroke_min) and (lam <= ch.stroke_max)
     return dx, dy, d2, ex, ey, sh * d2, ok
+
+
+@jit
+def inverse_kinematics_rows(poses, lambdas, geo):
+    """Robot.ik_from_state(Robot.state(poses, λ)) one pose at a time: θ (N, 3) [rad] (NaN where infeasible), ok (N,).
+
+    ``poses`` (N, 3) x, y [m], φ [rad]; ``lambdas`` (N, 3) m. θ_i = atan2 of M - G = d - e of chain i.
+    """
+    n = poses.shape[0]
+    theta = np.empty((n, 3))
+    ok = np.empty(n, np.bool_)
+    ch = geo.chains
+    for k in range(n):
+        c, s = math.cos(poses[k, 2]), math.sin(poses[k, 2])
+        feasible = True
+        for i in range(3):
+            px, py = platform_joint(ch[i], poses[k, 0], poses[k, 1], c, s)[:2]
+            dx, dy, _, ex, ey, _, good = chain_state(px, py, lambdas[k, i], ch[i], geo.min_d2, geo.negative_mode)
+            theta[k, i] = math.atan2(dy - ey, dx - ex)
+            feasible = feasible and good
+        ok[k] = feasible
+        if not feasible:
+            theta[k, 0] = theta[k, 1] = theta[k, 2] = np.nan
+    return theta, ok
 
 
 # -- the criterion ---------------------------------------------------------------------------------------

@@ -66,8 +66,8 @@ class RobotConfig:
 
     def joint_limits(self) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper limits (6,) of the joints in :attr:`joint_names` order, m and rad."""
-        lo = np.r_[self.stroke_min, np.full(3, self.revolute_limits[0])]
-        hi = np.r_[self.stroke_max, np.full(3, self.revolute_limits[1])]
+        lo = np.concatenate([self.stroke_min, np.full(3, self.revolute_limits[0])])
+        hi = np.concatenate([self.stroke_max, np.full(3, self.revolute_limits[1])])
         return lo, hi
 
     @property
