@@ -152,3 +152,20 @@ def test_waypoint_ik_is_the_numpy_ones(robot, mode):
     assert 0.2 < ok.mean() < 0.9                                   # both reachable and unreachable poses
     np.testing.assert_array_equal(ok, ik.feasible)
     assert theta.tobytes() == ik.theta.tobytes()
+
+
+def test_peak_maxima_are_the_largest_segment_peaks():
+    """timing_quintic_compiled.peak_maxima against segment_peaks(...).max(axis=1), bitwise, NaN included."""
+    from prrr_planner.core.execution import timing_quintic_compiled as tqc
+    rng = np.random.default_rng(6)
+    for n in (2, 3, 40):
+        times = np.r_[0.0, np.cumsum(rng.uniform(0.01, 0.1, n - 1))]
+        q, v, a = (rng.standard_normal((n, 6)) for _ in range(3))
+        q[:, 0] = 0.2                                                   # a locked joint
+        v[:, 0] = a[:, 0] = 0.0
+        expected = tqc.segment_peaks(times, q, v, a).max(axis=1)
+        assert tqc.peak_maxima(times, q, v, a).tobytes() == expected.tobytes()
+        q[n // 2, 3] = np.nan
+        expected = tqc.segment_peaks(times, q, v, a).max(axis=1)
+        got = tqc.peak_maxima(times, q, v, a)
+        assert np.isnan(expected).any() and got.tobytes() == expected.tobytes()

@@ -20,13 +20,13 @@ _UNITS = {"velocity": ("m/s", "rad/s"), "acceleration": ("m/s^2", "rad/s^2"), "j
 
 
 def _peaks(times, q, vel, acc, compiled: bool | None) -> np.ndarray:
-    """Exact peaks (3, N-1, 6): the compiled twin when numba is available, else the numpy reference."""
+    """The largest exact peaks over the segments (3, 6): the compiled twin when numba is available, else numpy."""
     if jit.use_compiled(compiled):
         from . import timing_quintic_compiled
         c = np.ascontiguousarray
-        return timing_quintic_compiled.segment_peaks(c(times, dtype=np.float64), c(q, dtype=np.float64),
-                                                     c(vel, dtype=np.float64), c(acc, dtype=np.float64))
-    return segment_peaks(times, q, vel, acc)
+        return timing_quintic_compiled.peak_maxima(c(times, dtype=np.float64), c(q, dtype=np.float64),
+                                                   c(vel, dtype=np.float64), c(acc, dtype=np.float64))
+    return segment_peaks(times, q, vel, acc).max(axis=1)
 
 
 def peak_ratios(times, q, vel, acc, limits: JointLimits, compiled: bool | None = None) -> np.ndarray:
@@ -37,7 +37,7 @@ def peak_ratios(times, q, vel, acc, limits: JointLimits, compiled: bool | None =
     """
     if len(times) < 2:
         return np.zeros((3, 6))
-    peaks = _peaks(times, q, vel, acc, compiled).max(axis=1)
+    peaks = _peaks(times, q, vel, acc, compiled)
     tops = np.vstack([limits.max_velocity, limits.max_acceleration, limits.max_jerk])
     return np.where(np.isfinite(tops), peaks / tops, 0.0)
 

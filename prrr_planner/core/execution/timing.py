@@ -407,7 +407,7 @@ def warm_up() -> None:
     q = np.outer(np.linspace(0.0, 0.05, 5), np.ones(6))
     for path in (q, q[:2]):
         timing = time_optimal(path, limits, compiled=True)
-        timing_quintic_compiled.segment_peaks(timing.times, timing.positions, timing.velocities, timing.accelerations)
+        timing_quintic_compiled.peak_maxima(timing.times, timing.positions, timing.velocities, timing.accelerations)
     lims = _limit_arrays(limits)
     poses = np.column_stack([np.linspace(0.0, 0.05, 5), np.zeros(5), np.zeros(5)])
     timed_motion_compiled.timed_motion(poses, q, 2, 0.1, lims, lims, 0.1, 0.9)

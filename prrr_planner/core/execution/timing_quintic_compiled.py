@@ -183,3 +183,17 @@ def segment_peaks(times, q, vel, acc):
             out[1, i, j] = ap / (T * T)
             out[2, i, j] = jp / (T * T * T)
     return out
+
+
+@jit
+def peak_maxima(times, q, vel, acc):
+    """The largest of :func:`segment_peaks` over the segments, (3, 6): ``segment_peaks(...).max(axis=1)`` (NaN wins)."""
+    peaks = segment_peaks(times, q, vel, acc)
+    out = peaks[:, 0, :].copy()
+    for r in range(3):
+        for i in range(1, peaks.shape[1]):
+            for j in range(peaks.shape[2]):
+                v = peaks[r, i, j]
+                if v > out[r, j] or v != v:
+                    out[r, j] = v
+    return out
