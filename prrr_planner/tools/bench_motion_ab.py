@@ -62,10 +62,11 @@ def measure(cases: int, seed: int, out: str) -> None:
               for name in ("build_trajectory", "check_motion", "limits_exceeded") if hasattr(motion_facade, name)}
     for name, timer in timers.items():
         setattr(motion_facade, name, timer)
-    # Inside the build, where the trees have them: the timing and the waypoints' poses (forward kinematics).
+    # Inside the build, where the trees have them: the reconfiguration, the timing of both parts (incl. the
+    # waypoints' poses), the timing's pieces (the numpy form's) and the waypoints' poses (forward kinematics).
     build_module = sys.modules[timers["build_trajectory"].fn.__module__]
-    inner = {name: _Timer(getattr(build_module, name)) for name in ("timed_pieces", "waypoint_poses")
-             if hasattr(build_module, name)}
+    inner = {name: _Timer(getattr(build_module, name))
+             for name in ("search", "_timed_motion", "timed_pieces", "waypoint_poses") if hasattr(build_module, name)}
     for name, timer in inner.items():
         setattr(build_module, name, timer)
     (x0, x1), (y0, y1) = np.asarray(robot.config.workspace)
