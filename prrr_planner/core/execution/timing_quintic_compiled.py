@@ -145,6 +145,9 @@ def segment_peaks(times, q, vel, acc):
     for i in range(n - 1):
         T = times[i + 1] - times[i]
         for j in range(m):
+            if q[i + 1, j] - q[i, j] == 0.0 and vel[i, j] == 0.0 and vel[i + 1, j] == 0.0 and acc[i, j] == 0.0 \
+                    and acc[i + 1, j] == 0.0:
+                continue                 # a joint at rest on the segment (a locked rail): every peak is +0 below
             V0, V1 = vel[i, j] * T, vel[i + 1, j] * T
             A0, A1 = acc[i, j] * T * T, acc[i + 1, j] * T * T
             d = q[i + 1, j] - q[i, j]
