@@ -169,3 +169,17 @@ def test_peak_maxima_are_the_largest_segment_peaks():
         expected = tqc.segment_peaks(times, q, v, a).max(axis=1)
         got = tqc.peak_maxima(times, q, v, a)
         assert np.isnan(expected).any() and got.tobytes() == expected.tobytes()
+
+
+def test_a_joint_at_rest_has_peaks_of_plus_zero_in_both_forms():
+    from prrr_planner.core.execution import timing_quintic_compiled as tqc
+    from prrr_planner.core.execution.timing import segment_peaks
+    rng = np.random.default_rng(8)
+    times = np.r_[0.0, np.cumsum(rng.uniform(0.01, 0.1, 29))]
+    q, v, a = (rng.standard_normal((30, 6)) for _ in range(3))
+    q[:, 1], v[:, 1], a[:, 1] = 0.3, -0.0, -0.0                    # at rest, zeros of either sign
+    q[10:, 2], v[10:, 2], a[10:, 2] = q[10, 2], 0.0, 0.0           # comes to rest at waypoint 10
+    compiled, reference = tqc.segment_peaks(times, q, v, a), segment_peaks(times, q, v, a)
+    assert compiled[:, :, 1].tobytes() == reference[:, :, 1].tobytes() == np.zeros((3, 29)).tobytes()
+    assert compiled[:, 10:, 2].tobytes() == reference[:, 10:, 2].tobytes() == np.zeros((3, 19)).tobytes()
+    np.testing.assert_allclose(compiled, reference, rtol=1e-9, atol=1e-12)
