@@ -20,7 +20,8 @@ class MotionSettings:
     reconfiguration_speed : largest prismatic speed while reconfiguring, m/s (below the rails' own limit).
     substeps : samples of the continuous motion checked between consecutive waypoints.
     reconfiguration_budget : wall-clock budget of the reconfiguration search when no straight line
-        to the path start is safe, s (see :func:`~prrr_planner.core.execution.reconfiguration.search`).
+        to the path start is safe, s, per turn direction (the long way round is searched only when the
+        short way found nothing; see :func:`~prrr_planner.core.execution.reconfiguration.search`).
     seed : seed of the search's numpy Generator (the same seed and a search that ends within the
         budget give the same motion).
     joint_limits : velocity, acceleration and jerk limits of the joints; None for the robot's own

@@ -4,7 +4,9 @@ The redundant actuators move to q_r while the platform goes from where it is to 
 pose (the paper's selective discrete strategy: λ is locked during the path). The reconfiguration is
 checked for reachability, the side of the type-two singularities and minimum dexterity at every
 sample; three straight orders of motion are tried (together, actuators first, platform first), then
-a search (core/execution/reconfiguration.py) within a time budget. Joint order is
+a search (core/execution/reconfiguration.py) within a time budget, turning the short way, then the same
+turning the long way round. With numba the timing of both parts is one compiled call
+(:mod:`.timed_motion_compiled`), the numpy form below its reference. Joint order is
 (λ_1, λ_2, λ_3, θ_1, θ_2, θ_3), the order of ``RobotConfig.joint_names``.
 """
 
