@@ -12,8 +12,8 @@ turning the short way; if that finds nothing, the same with the platform turning
 is checked by dense sampling: steps ≤ ``spacing`` in the pose metric (x, y, L·φ) and in λ (Euclidean
 norms), the spacing of the trajectory's waypoints, which the downstream check of the executed motion
 (:mod:`~prrr_planner.core.execution.motion_check`) samples finer still. The result is densified to the same
-spacing. With the compiled kernels (numba) an edge check walks the samples one at a time and stops
-at the first unsafe one; without them numpy checks all samples at once.
+spacing. With the compiled kernels (numba, :mod:`.reconfiguration_compiled`) an edge check walks the
+samples one at a time and stops at the first unsafe one; without them numpy checks all samples at once.
 
 Example
 -------
@@ -33,11 +33,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import jit
-from ..jit import jit as compiled_function
 from ..kinematics.angles import wrap_angle
-from ..kinematics.compiled import objective, platform_joint
-from ..kinematics.geometry import kernel_geometry, warm_up_geometry
+from ..kinematics.geometry import kernel_geometry
 from ..kinematics.robot import Robot
+from . import reconfiguration_compiled
 
 _STEP = 0.1              # RRT extension step in the metric (x, y, L·φ, λ), m
 _PHI_MARGIN = 0.6        # the search samples φ this far beyond the start's and goal's, rad
@@ -106,7 +105,7 @@ class _Edges:
         """(safe leading samples, steps n) of the segment a ↦ b; n + 1 safe samples: all of it."""
         n = self.steps(a, b) if n is None else n
         if self.compiled:
-            return int(_segment_prefix(a, b, n, self.geo, self.side, self.floor)), n
+            return int(reconfiguration_compiled.segment_prefix(a, b, n, self.geo, self.side, self.floor)), n
         ok = self.safe(self.samples(a, b, n))
         return (n + 1 if ok.all() else int(np.argmin(ok))), n
 
@@ -259,7 +258,8 @@ def _ends(robot: Robot, a: np.ndarray, b: np.ndarray, min_dexterity: float,
     What :meth:`Robot.singularity_side` and :meth:`_Edges.safe` say, in one evaluation of both ends.
     """
     if compiled:
-        side, start_ok, goal_ok = _ends_kernel(a, b, kernel_geometry(robot), float(min_dexterity))
+        side, start_ok, goal_ok = reconfiguration_compiled.ends_kernel(a, b, kernel_geometry(robot),
+                                                                         float(min_dexterity))
         return float(side), (bool(start_ok), bool(goal_ok))
     st = robot.state(np.vstack([a[:3], b[:3]]), np.vstack([a[3:], b[3:]]))
     f, det = robot.dexterity_and_det_from_state(st)
@@ -389,51 +389,6 @@ def _shortcut(edges: _Edges, path: list[np.ndarray], deadline: float) -> list[np
     return out
 
 
-# -- the compiled edge check ---------------------------------------------------------------------------------
-@compiled_function
-def _segment_prefix(a, b, n, geo, side, floor):
-    """Leading samples a + (b - a)·k/n, k = 0..n, of a segment in (x, y, φ, λ₁, λ₂, λ₃) that are safe.
-
-    Safe: feasible, on the side ``side`` of det A (when not 0) and criterion ≥ ``floor`` and > 0, as
-    :meth:`_Edges.safe`. Returns the count of safe samples before the first unsafe one (n + 1: all).
-    """
-    inv = 1.0 / n
-    for k in range(n + 1):
-        t = k * inv
-        f = _criterion(a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2]),
-                       (a[3] + t * (b[3] - a[3]), a[4] + t * (b[4] - a[4]), a[5] + t * (b[5] - a[5])), geo, side)
-        if not (f >= floor and f > 0.0):
-            return k
-    return n + 1
-
-
-@compiled_function(inline=True)
-def _criterion(x, y, phi, lam, geo, side):
-    """The penalised criterion (kinematics.compiled.objective) of the configuration (x, y, φ, λ 3-tuple)."""
-    ch = geo.chains
-    c, s = math.cos(phi), math.sin(phi)
-    pt = (platform_joint(ch[0], x, y, c, s), platform_joint(ch[1], x, y, c, s), platform_joint(ch[2], x, y, c, s))
-    return objective(lam, pt, geo, side)
-
-
-@compiled_function
-def _ends_kernel(a, b, geo, floor):
-    """(side, start safe, goal safe) of configurations a, b (6,), as :func:`_ends`.
-
-    The side is ±1 where the criterion at a is > 0 on that side of det A, else 0.
-    """
-    side = 0.0
-    for sign in (1.0, -1.0):
-        if _criterion(a[0], a[1], a[2], (a[3], a[4], a[5]), geo, sign) > 0.0:
-            side = sign
-            break
-    fa = _criterion(a[0], a[1], a[2], (a[3], a[4], a[5]), geo, side)
-    fb = _criterion(b[0], b[1], b[2], (b[3], b[4], b[5]), geo, side)
-    return side, fa >= floor and fa > 0.0, fb >= floor and fb > 0.0
-
-
 def warm_up() -> None:
-    """Compile (first start) or load from the cache the edge check's kernel."""
-    geo = warm_up_geometry()
-    _segment_prefix(np.zeros(6), np.ones(6), 2, geo, 0.0, 0.0)
-    _ends_kernel(np.zeros(6), np.ones(6), geo, 0.0)
+    """Compile (first start) or load from the cache the edge check's kernels."""
+    reconfiguration_compiled.warm_up()
