@@ -194,7 +194,8 @@ def planner_002():
 
     from prrr_planner.core.planner import RedundancyPlanner
     return RedundancyPlanner.from_files(ROBOT_YAML, ROOT / "config" / "maps" / "radius_map_r3.npz",
-                                        time_budget=None, seed=3, min_dexterity=0.02)
+                                        time_budget=None, seed=3, min_dexterity=0.02,
+                                        stroke_margin=0.0)   # the plans this case was found with
 
 
 def test_a_robot_turned_past_pi_turns_back_the_long_way(planner_002):
