@@ -39,6 +39,30 @@
   ros__parameters:
     robot_id: ""                  # "" = the namespace, or "prrr" at the root; names this robot in diagnostics hardware_id
     robot_config: ""
-    rate_hz: 100.0
     frame_id: "prrr_base"
-    max_waypoints: 25000          # longer trajectories are refused (each waypoint is checked by FK)
+    max_waypoints: 25000          # longer trajectories are refused before the controller validates them
+    # joint_trajectory_controller (jazzy), with its own parameter names: the same keys configure a
+    # ros2_control JTC next to a real robot (README "Next to a real robot").
+    joints: [prismatic_1, prismatic_2, prismatic_3, revolute_1, revolute_2, revolute_3]
+    command_interfaces: [position]
+    state_interfaces: [position, velocity]   # [position]: joint_states carry NaN velocities
+    update_rate: 100              # the controller manager cycle (read -> update -> write) and joint_states [Hz]
+    interpolation_method: splines
+    allow_partial_joints_goal: false
+    allow_nonzero_velocity_at_trajectory_end: false
+    interpolate_from_desired_state: false
+    open_loop_control: false
+    cmd_timeout: 0.0              # s; 0 = never
+    constraints.stopped_velocity_tolerance: 0.01
+    constraints.goal_time: 0.0    # s; 0 = the goal is not checked
+    # constraints.<joint>.trajectory / .goal: path and goal position tolerances, 0 = not checked, e.g.
+    # constraints.revolute_1.trajectory: 0.05
+    # The hardware under the controller: ideal (state = command), lag (first-order servo), mock
+    # (velocity state reads 0, as ros2_control's mock components without calculate_dynamics).
+    hardware: ideal
+    hardware_time_constant_ms: 10.0
+    position_noise: 0.0           # m, rad (standard deviation of the reading)
+    velocity_noise: 0.0           # m/s, rad/s
+    noise_seed: 0
+    clock_offset_ms: 0.0          # test knob: the controller's clock = ROS time + this
+    receipt_delay_ms: 0.0         # test knob: a trajectory reaches the controller this long after it arrived

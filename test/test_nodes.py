@@ -589,7 +589,8 @@ def test_start_up_errors_are_one_line_and_exit_2(domain_id, tmp_path):
               "redundancy r = 1, the robot uses r = 3"),
              ("planner_node", ["-p", "swarm_size:=1"], "out of range"),
              ("planner_node", ["-p", "variant:=z/z"], "variant must be one of"),
-             ("controller_node", ["-p", "rate_hz:=0.0"], "out of range")]
+             ("controller_node", ["-p", "update_rate:=0"], "out of range"),
+             ("controller_node", ["-p", "hardware:=servo"], "hardware must be one of")]
     robot = tmp_path / "robot.yaml"
     robot.write_text("robot: [\n")
     cases.append(("planner_node", ["-p", f"robot_config:={robot}"], "not valid YAML"))

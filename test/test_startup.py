@@ -35,7 +35,7 @@ def assert_one_fatal_line(code: int, text: str, reason: str) -> None:
 
 PARAMS_FILES = {
     "a YAML list": ("- 1\n- 2\n", "holds a YAML list"),
-    "no ros__parameters": ("/**/prrr_controller:\n  rate_hz: 5.0\n", "a value outside ros__parameters"),
+    "no ros__parameters": ("/**/prrr_controller:\n  update_rate: 5\n", "a value outside ros__parameters"),
     "an empty file": ("", "empty"),
     "ros__parameters not a mapping": ("/**/prrr_planner:\n  ros__parameters: [1]\n", "must map parameter names"),
 }
@@ -116,7 +116,7 @@ def _stop(proc: subprocess.Popen) -> int:
 
 def test_an_unknown_key_is_reported_once_with_the_nearest_name(tmp_path, domain_id):
     params = tmp_path / "params.yaml"
-    params.write_text("/**/prrr_controller:\n  ros__parameters:\n    rate_hzz: 50.0\n    max_waypoints: 500\n")
+    params.write_text("/**/prrr_controller:\n  ros__parameters:\n    update_ratee: 50\n    max_waypoints: 500\n")
     log_path = tmp_path / "controller.log"
     with log_path.open("w") as log:
         proc = _start("controller_node", ["-r", "__ns:=/unknown", "--params-file", str(params)], domain_id, log)
@@ -126,7 +126,7 @@ def test_an_unknown_key_is_reported_once_with_the_nearest_name(tmp_path, domain_
         text = log_path.read_text()
         warnings = [line for line in text.splitlines() if "unknown parameter" in line]
         assert len(warnings) == 1 and "WARN" in warnings[0], text
-        assert "'rate_hzz' (did you mean 'rate_hz'?)" in warnings[0] and "max_waypoints" not in warnings[0], text
+        assert "'update_ratee' (did you mean 'update_rate'?)" in warnings[0] and "max_waypoints" not in warnings[0], text
         assert proc.poll() is None, text
     finally:
         assert _stop(proc) == 0, log_path.read_text()
@@ -137,9 +137,9 @@ def test_the_kernels_line_says_whether_they_were_compiled(tmp_path, domain_id):
     cache = tmp_path / "numba"
     lines = []
     for run in range(2):
-        log_path = tmp_path / f"controller{run}.log"
-        with log_path.open("w") as log:
-            proc = _start("controller_node", ["-r", f"__ns:=/cache{run}"], domain_id, log,
+        log_path = tmp_path / f"planner{run}.log"
+        with log_path.open("w") as log:       # the planner warms up the kernels (the controller runs none)
+            proc = _start("planner_node", ["-r", f"__ns:=/cache{run}"], domain_id, log,
                           NUMBA_CACHE_DIR=str(cache))
         try:
             text = _wait_for(log_path, ["ready"], proc, timeout=240.0)

@@ -1,34 +1,36 @@
-"""controller_node (node ``prrr_controller``): a simulated 3(P)RRR with the joint_trajectory_controller contract.
+"""controller_node (node ``prrr_controller``): Jazzy's joint_trajectory_controller over a hardware model.
 
 Topics (relative names resolve in the node's namespace)
 ------
-~/joint_trajectory (trajectory_msgs/JointTrajectory, in): all six joints, strictly increasing times; a
-    header stamp > 0 is the absolute time it takes over, 0 = now.
-joint_states (sensor_msgs/JointState, out): all six joints at ``rate_hz``, stamped with the time they hold at.
-~/end_effector_pose (geometry_msgs/PoseStamped, out): the platform pose by forward kinematics.
+~/joint_trajectory (trajectory_msgs/JointTrajectory, in): JTC's topic interface. A message is validated
+    by JTC's rules and, if valid, replaces the running trajectory at the next update, whatever its stamp.
+joint_states (sensor_msgs/JointState, out): as joint_state_broadcaster publishes them, at ``update_rate``,
+    stamped with the controller's clock: NaN velocities without a velocity state interface, NaN efforts.
+~/end_effector_pose (geometry_msgs/PoseStamped, out): the platform pose, forward kinematics of the
+    hardware's true joint positions.
 ~/robot_markers (visualization_msgs/MarkerArray, out, latched): the robot (rails, links, platform), ~20 Hz
     while it moves.
-/diagnostics (diagnostic_msgs/DiagnosticArray, out): ``<node>: execution`` — one status per trajectory
-    (accepted or refused, with its stamp and reason), one when it is done, and 1 Hz with state, tracking
-    error, lowest dexterity met and the matched peers on every topic.
+/diagnostics (diagnostic_msgs/DiagnosticArray, out): ``<node>: execution``, an extra beside JTC's
+    contract: each trajectory's answer (accepted, with the update that took it over, or refused with
+    JTC's line), JTC's update-time lines (tolerance violation, goal time, command timeout), done, a
+    platform that cannot be followed (forward kinematics fails, or it crosses a singularity), and 1 Hz
+    with the state, the hardware model, the lowest dexterity met and the matched peers.
 
-Trajectories are validated off the executor thread, in arrival order, so ``joint_states`` never
-stalls: names, sizes, finite values, times, limits (here), then the take-over rule and the continuous
-motion as it will be executed (``core/execution/simulated_robot.py``, which also holds the execution
-step). A valid one takes over at its stamp and the motion running until then goes on (the keep-until-stamp
-rule of ROS 1 and of Rolling's ``allow_trajectory_replacement``; Jazzy's joint_trajectory_controller
-replaces at receipt instead, see README "Next to a real robot"). If execution ever fails the robot holds
-its last assembled state, and the next valid trajectory is accepted from there.
+The controller manager's cycle runs in a thread of its own at ``update_rate``: messages that reached
+the controller -> JTC ``receive`` (in arrival order), then hardware read -> JTC update -> hardware write
+(``core/execution/jtc.py``, ``hardware.py``). Trajectories are decoded off that thread and handed over
+under a lock, so joint_states never wait for a decode.
 """
 
 from __future__ import annotations
 
+import collections
 import queue
 import threading
 import time
+from dataclasses import dataclass
 
 import numpy as np
-from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, ParameterException
@@ -37,25 +39,34 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from prrr_planner.core.execution.simulated_robot import Refused, SimulatedRobot, Snapshot, Step
+from prrr_planner.core.execution.assembly_monitor import AssemblyMonitor
+from prrr_planner.core.execution.hardware import ControlLoop, Hardware
+from prrr_planner.core.execution.jtc import JointTrajectoryController
+from prrr_planner.core.execution.state import RobotState
 from prrr_planner.core.kinematics.robot import Robot
-from prrr_planner.core.planner import RedundancyPlanner
 from prrr_planner.nodes import protocol
-from prrr_planner.nodes.cdr import decode_joint_trajectory, encode_joint_state
+from prrr_planner.nodes.cdr import encode_joint_state
 from prrr_planner.nodes.common import (
     COMMANDS,
     LATCHED,
     TRAJECTORIES,
     Diagnostics,
-    Param,
     SetupWatch,
     declare,
     help_text,
     robot_id,
     stamp_key_of,
-    warm_up_kernels,
+)
+from prrr_planner.nodes.controller_settings import (
+    MS,
+    PARAMETERS,
+    constraint_parameters,
+    controller_settings,
+    joint_list,
+    with_joints,
 )
 from prrr_planner.nodes.conversions import MessageError, pose_msg
+from prrr_planner.nodes.jtc_messages import decode_jtc_message
 from prrr_planner.nodes.markers import robot_markers
 from prrr_planner.nodes.spin import run
 from prrr_planner.resources import default_robot_yaml
@@ -63,15 +74,6 @@ from prrr_planner.resources import default_robot_yaml
 __all__ = ["PARAMETERS", "TOPICS", "ControllerNode", "main", "robot_markers"]
 MARKER_RATE_HZ = 20.0         # robot markers while it moves
 
-PARAMETERS = {
-    "robot_config": Param("", "robot.yaml path; '' = the shipped one", read_only=True),
-    "rate_hz": Param(100.0, "execution and joint_states rate [Hz]", 1.0, 1000.0, read_only=True),
-    "frame_id": Param("prrr_base", "frame of the pose and marker outputs"),
-    "max_waypoints": Param(25_000, "longest accepted trajectory [points]; bounds the validation work", 2,
-                           10_000_000),
-    "robot_id": Param("", "this robot's name in diagnostics (hardware_id); '' = the namespace, or 'prrr'",
-                      read_only=True),
-}
 TOPICS = [("in", "~/joint_trajectory", "trajectory_msgs/JointTrajectory"),
           ("out", "joint_states", "sensor_msgs/JointState"),
           ("out", "~/end_effector_pose", "geometry_msgs/PoseStamped"),
@@ -79,18 +81,30 @@ TOPICS = [("in", "~/joint_trajectory", "trajectory_msgs/JointTrajectory"),
           ("out", "/diagnostics", "diagnostic_msgs/DiagnosticArray")]
 
 
+@dataclass(frozen=True, eq=False)
+class Received:
+    """A decoded trajectory waiting for the controller: when it reaches it (controller clock, ns), its stamp key."""
+
+    receipt_ns: int
+    msg: object
+    key: str
+
+
 class ControllerNode(Node):
-    """The simulated controller; see the module docstring for its interface."""
+    """JTC over a hardware model; see the module docstring for its interface."""
 
     def __init__(self, **kwargs):
         super().__init__("prrr_controller", **kwargs)
-        values = declare(self, PARAMETERS)
+        values = declare(self, {"robot_config": PARAMETERS["robot_config"]})
         self.robot = Robot.from_yaml(values["robot_config"] or str(default_robot_yaml()))
-        self.sim = SimulatedRobot(self.robot)
-        self.names = self.robot.config.joint_names
-        self.lower, self.upper = self.robot.config.joint_limits()
-        self.refused = 0
-        self._ticks = 0
+        names = self.robot.config.joint_names
+        values.update(declare(self, with_joints({k: p for k, p in PARAMETERS.items() if k != "robot_config"}, names)))
+        constraints = constraint_parameters(joint_list(values["joints"]))
+        values.update(declare(self, constraints))
+        self.settings = controller_settings(values, names)
+        self._offset_ns = int(round(values["clock_offset_ms"] * MS))
+        self._delay_ns = int(round(values["receipt_delay_ms"] * MS))
+        self._start_execution(values)
 
         self.diagnostics = Diagnostics(self, robot_id(self, values["robot_id"]))
         self.pub_joints = self.create_publisher(JointState, "joint_states", COMMANDS)
@@ -98,23 +112,53 @@ class ControllerNode(Node):
         self.pub_markers = self.create_publisher(MarkerArray, "~/robot_markers", LATCHED)
         self.sub_trajectory = self.create_subscription(JointTrajectory, "~/joint_trajectory", self._on_trajectory,
                                                        TRAJECTORIES, raw=True)
+        self._lock = threading.Lock()          # the hand-over of decoded messages to the tick thread
+        self._received: collections.deque[Received] = collections.deque()
         self._inbox: queue.Queue = queue.Queue()
-        self._validator = threading.Thread(target=self._validate_loop, name="prrr_controller_validator", daemon=True)
-        self._validator.start()
-        self.rate_hz = values["rate_hz"]
-        # Joint states come from a thread of their own, not from an executor timer: the executor also
-        # takes trajectories, parameter requests and the 1 Hz status, and nothing of that may delay a tick.
+        self._decoder = threading.Thread(target=self._decode_loop, name="prrr_controller_decoder", daemon=True)
+        self._decoder.start()
+        # The controller manager's cycle runs in a thread of its own, not from an executor timer: the
+        # executor also takes trajectories, parameter requests and the 1 Hz status, and nothing of that
+        # may delay an update.
         self._stop = threading.Event()
         self._ticker = threading.Thread(target=self._tick_loop, name="prrr_controller_ticks", daemon=True)
-        self._setup = SetupWatch(self, PARAMETERS)
+        self._setup = SetupWatch(self, list(PARAMETERS) + list(constraints))
         self.create_timer(1.0, self._diagnose)
         self.add_on_set_parameters_callback(self._on_parameters)
-        self._publish_markers(self.sim.snapshot())
-        # The validation runs the planner's motion-check kernels: compile (first start) or load them now.
-        warm_up_kernels(self.get_logger(), RedundancyPlanner.warm_up)
+        self._publish_markers()
+        for line in self.jtc.log:              # on_activate's warnings (cmd_timeout vs goal_time)
+            self.get_logger().warning(line.text)
+        self.jtc.log.clear()
         self._ticker.start()
-        self.get_logger().info(f"ready: {len(self.names)} joints, home pose {self.sim.pose.tolist()}; trajectories "
-                               f"on {self.sub_trajectory.topic_name}, joint states on {self.pub_joints.topic_name}")
+        hw = self.settings.hardware
+        self.get_logger().info(
+            f"ready: joint_trajectory_controller over '{hw.model}' hardware (state interfaces "
+            f"{list(hw.state_interfaces)}) at {self.settings.jtc.update_rate} Hz, home pose {self.pose.tolist()}; "
+            f"trajectories on {self.sub_trajectory.topic_name}, joint states on {self.pub_joints.topic_name}")
+
+    def _start_execution(self, values: dict) -> None:
+        """The hardware at home, the JTC activated on it, and the platform followed from the home pose."""
+        s = self.settings
+        rest = RobotState.at_rest(self.robot)
+        positions = np.empty(len(s.order))
+        positions[s.order] = rest.joints       # robot.yaml's order -> the controller's joints
+        rng = np.random.default_rng(s.noise_seed)
+        now = self._now_ns()
+        self.hardware = Hardware(s.hardware, s.jtc.joints, positions, now, rng)
+        self.jtc = JointTrajectoryController(s.jtc)
+        self.loop = ControlLoop(self.jtc, self.hardware, now)
+        self.monitor = AssemblyMonitor(self.robot, rest.joints, rest.pose)
+        self.pose = rest.pose
+        self.state, self.reason = "idle", ""
+        self.running: Received | None = None   # the trajectory the JTC runs (None: nothing, or JTC's own hold)
+        self._done = self._problem_reported = False
+        self.accepted = self.refused = self.executed = 0
+        self._ticks = 0
+        self._max_error = 0.0
+
+    def _now_ns(self) -> int:
+        """The controller's clock: ROS time + ``clock_offset_ms``."""
+        return self.get_clock().now().nanoseconds + getattr(self, "_offset_ns", 0)
 
     def _on_parameters(self, params) -> SetParametersResult:
         for p in params:
@@ -124,54 +168,71 @@ class ControllerNode(Node):
                 self.diagnostics.report(protocol.EXECUTION_STATUS, "warn", f"parameter change refused: {reason}",
                                         self._values())
                 return SetParametersResult(successful=False, reason=reason)
+        for p in params:                       # ranges are checked by rclpy before this callback
+            if p.name == "clock_offset_ms":
+                self._offset_ns = int(round(p.value * MS))
+            elif p.name == "receipt_delay_ms":
+                self._delay_ns = int(round(p.value * MS))
         return SetParametersResult(successful=True)
 
-    # -- commands ---------------------------------------------------------------------------------
+    # -- trajectories -------------------------------------------------------------------------------
     def _on_trajectory(self, data: bytes) -> None:
-        self._inbox.put(data)                  # CDR bytes, decoded and validated in arrival order off this thread
+        self._inbox.put((self._now_ns(), data))      # CDR bytes, decoded in arrival order off this thread
 
-    def _validate_loop(self) -> None:
+    def _decode_loop(self) -> None:
         while True:
-            data = self._inbox.get()
-            if data is None:
+            item = self._inbox.get()
+            if item is None:
                 return
+            arrival_ns, data = item
+            key = stamp_key_of(data)
             try:
-                self._accept(data)
-            except (MessageError, Refused) as exc:
-                self._refuse(data, str(exc))
+                msg = decode_jtc_message(data, self.get_parameter("max_waypoints").value)
+            except MessageError as exc:
+                self._refuse(key, str(exc))
+                continue
             except Exception as exc:            # never let one message take the controller down
-                self._refuse(data, f"internal error {type(exc).__name__}: {exc}")
+                self._refuse(key, f"internal error {type(exc).__name__}: {exc}")
+                continue
+            with self._lock:
+                self._received.append(Received(arrival_ns + self._delay_ns, msg, key))
 
-    def _refuse(self, data: bytes, reason: str) -> None:
+    def _refuse(self, key: str, reason: str) -> None:
         self.refused += 1
-        self.get_logger().error(f"trajectory refused: {reason}")
+        self.get_logger().error(reason)
         self.diagnostics.report(protocol.EXECUTION_STATUS, "error", f"trajectory refused: {reason}",
-                                {**self._values(), **protocol.refused_values(stamp_key_of(data))})
+                                {**self._values(), **protocol.refused_values(key)})
 
-    def _now_ns(self) -> int:
-        return self.get_clock().now().nanoseconds
+    def _due(self, now: int) -> list[Received]:
+        with self._lock:
+            due = [r for r in self._received if r.receipt_ns <= now]
+            if due:
+                self._received = collections.deque(r for r in self._received if r.receipt_ns > now)
+        return due
 
-    def _accept(self, data: bytes) -> None:
-        cmd = decode_joint_trajectory(data, self.names, self.lower, self.upper,
-                                      self.get_parameter("max_waypoints").value)
-        given = ~np.isnan(cmd.velocities).all(axis=1)
-        if given.any() and not given.all():
-            raise MessageError("give velocities for every point or for none")
-        with_acc = ~np.isnan(cmd.accelerations).all(axis=1)
-        if with_acc.any() and not (with_acc.all() and given.all()):
-            raise MessageError("give accelerations for every point (with velocities) or for none")
-        accepted = self.sim.accept(cmd.stamp[0] * protocol.NS_PER_S + cmd.stamp[1], cmd.times, cmd.positions,
-                                   cmd.velocities if given.all() else None, self._now_ns,
-                                   accelerations=cmd.accelerations if with_acc.all() else None)
-        times = accepted.trajectory.times
-        answer = protocol.accepted_values(stamp_key_of(data), accepted.start_ns, accepted.now_ns)
-        self.diagnostics.report(protocol.EXECUTION_STATUS, "ok", f"accepted {len(times)} waypoints over "
-                                f"{times[-1]:.3f} s", {**self._values(), **answer})
+    def _answer(self, due: list[Received], validations, now: int) -> None:
+        """Each message's answer: refused with JTC's line, accepted by this update, or replaced within it."""
+        for r, v in zip(due, validations):
+            if not v.ok:
+                self._refuse(r.key, v.reason)
+            elif self.jtc.taken_over is r.msg:
+                self.accepted += 1
+                self.running, self._done, self._problem_reported = r, False, False
+                self.state, self.reason, self._max_error = "executing", "", 0.0
+                self.monitor.reset_figures()
+                self.diagnostics.report(protocol.EXECUTION_STATUS, "ok", f"accepted {len(r.msg.points)} points, "
+                                        "replaces the running trajectory", {
+                                            **self._values(), **protocol.accepted_values(r.key, now, r.receipt_ns)})
+            else:
+                self.refused += 1
+                self.diagnostics.report(protocol.EXECUTION_STATUS, "warn", "trajectory replaced before it took "
+                                        "over: a later one reached the controller before the same update",
+                                        {**self._values(), **protocol.refused_values(r.key)})
 
-    # -- execution --------------------------------------------------------------------------------
+    # -- the controller manager's cycle ------------------------------------------------------------------
     def _tick_loop(self) -> None:
-        """Tick at ``rate_hz`` on the monotonic clock until the node is destroyed (late ticks are not repeated)."""
-        period, due = 1.0 / self.rate_hz, time.monotonic()
+        """Tick at ``update_rate`` on the monotonic clock until the node is destroyed (late ticks are not repeated)."""
+        period, due = 1.0 / self.settings.jtc.update_rate, time.monotonic()
         while not self._stop.is_set():
             due += period
             left = due - time.monotonic()
@@ -191,39 +252,80 @@ class ControllerNode(Node):
 
     def _tick(self) -> None:
         now = self._now_ns()
-        step = self.sim.step(now)
-        snap = self.sim.snapshot()
-        if step is Step.FAILED:
-            self.get_logger().error(snap.reason)
-            self.diagnostics.report(protocol.EXECUTION_STATUS, "error", snap.reason, self._values(snap))
-        elif step is Step.DONE:
-            self.diagnostics.report(protocol.EXECUTION_STATUS, "ok", "trajectory done", self._values(snap))
-            self._publish_markers(snap)
-        stamp = Time(sec=now // protocol.NS_PER_S, nanosec=now % protocol.NS_PER_S)
-        self.pub_joints.publish(encode_joint_state(self.names, snap.joints, snap.velocities, "", stamp))
-        ps = PoseStamped(pose=pose_msg(snap.pose))
-        ps.header.stamp, ps.header.frame_id = stamp, self.get_parameter("frame_id").value
-        self.pub_pose.publish(ps)
+        due = self._due(now)
+        cycle = self.loop.cycle(now, [(r.receipt_ns, r.msg) for r in due])
+        refusals = sum(not v.ok for v in cycle.validations)
+        update_lines = self.jtc.log[refusals:]          # receive logged the refusals first, update the rest
+        self.jtc.log.clear()
+        if self.jtc.taken_over is not None and not any(r.msg is self.jtc.taken_over for r in due):
+            self.running = None                          # JTC's own hold (a violation or a timeout)
+        self._answer(due, cycle.validations, now)
+        for line in update_lines:
+            self._report_line(line)
+        if self.running is not None:
+            self._max_error = max(self._max_error, float(np.abs(self.jtc.state_error.positions).max()))
+            if self.jtc.past_last_point and not self._done:
+                self._done, self.state = True, "done" if self.state == "executing" else self.state
+                self.executed += 1
+                self.diagnostics.report(protocol.EXECUTION_STATUS, "ok", "trajectory done", {
+                    **self._values(), protocol.TRAJECTORY_STAMP: self.running.key})
+        moved = self._follow()
+        stamp = (now // protocol.NS_PER_S, now % protocol.NS_PER_S)
+        js = self.hardware.joint_states()
+        self.pub_joints.publish(encode_joint_state(js.name, js.position, js.velocity, "", stamp, js.effort))
+        self._publish_pose(stamp)
         self._ticks += 1
-        if snap.state == "executing" and self._ticks % max(int(round(self.rate_hz / MARKER_RATE_HZ)), 1) == 0:
-            self._publish_markers(snap)
+        if moved and self._ticks % max(int(round(self.settings.jtc.update_rate / MARKER_RATE_HZ)), 1) == 0:
+            self._publish_markers()
 
-    def _publish_markers(self, snap: Snapshot) -> None:
-        self.pub_markers.publish(robot_markers(self.robot, snap.pose, snap.joints, self.get_parameter("frame_id").value,
+    def _report_line(self, line) -> None:
+        """One of JTC's update-time lines: it holds position (or timed out), reported as an error."""
+        (self.get_logger().error if line.level == "ERROR" else self.get_logger().warning)(line.text)
+        self.state, self.reason = "holding", line.text
+        key = {protocol.TRAJECTORY_STAMP: self.running.key} if self.running is not None else {}
+        self.diagnostics.report(protocol.EXECUTION_STATUS, "error", line.text, {**self._values(), **key})
+
+    def _follow(self) -> bool:
+        """The platform at the hardware's true positions (skipped when they did not change); whether they moved."""
+        joints = self.hardware.positions[self.settings.order]
+        if np.array_equal(joints, self.monitor.joints):
+            return False
+        followed = self.monitor.follow(joints)
+        self.pose = followed.pose
+        if followed.problem and not self._problem_reported:
+            self._problem_reported = True
+            self.state, self.reason = "error", followed.problem
+            self.get_logger().error(followed.problem)
+            key = {protocol.TRAJECTORY_STAMP: self.running.key} if self.running is not None else {}
+            self.diagnostics.report(protocol.EXECUTION_STATUS, "error", followed.problem, {**self._values(), **key})
+        return True
+
+    def _publish_pose(self, stamp) -> None:
+        ps = PoseStamped(pose=pose_msg(self.pose))
+        ps.header.stamp.sec, ps.header.stamp.nanosec = stamp
+        ps.header.frame_id = self.get_parameter("frame_id").value
+        self.pub_pose.publish(ps)
+
+    def _publish_markers(self) -> None:
+        joints = self.hardware.positions[self.settings.order]
+        self.pub_markers.publish(robot_markers(self.robot, self.pose, joints, self.get_parameter("frame_id").value,
                                                self.get_clock().now().to_msg()))
 
-    def _values(self, snap: Snapshot | None = None) -> dict:
-        s = self.sim.snapshot() if snap is None else snap
-        return {"state": s.state, "reason": s.reason, "pose": " ".join(f"{v:.9f}" for v in s.pose),
-                "max_tracking_error_m": f"{s.max_tracking_error:.3e}", "min_dexterity": f"{s.min_dexterity:.4f}",
-                "trajectories_executed": s.executed, "trajectories_accepted": s.accepted,
-                "trajectories_refused": self.refused}
+    # -- diagnostics ------------------------------------------------------------------------------------
+    def _values(self) -> dict:
+        hw = self.settings.hardware
+        return {"state": self.state, "reason": self.reason, "pose": " ".join(f"{v:.9f}" for v in self.pose),
+                "hardware": hw.model, "state_interfaces": " ".join(hw.state_interfaces),
+                "running_trajectory": self.running.key if self.running is not None else "",
+                "max_joint_error": f"{self._max_error:.3e}", "min_dexterity": f"{self.monitor.min_dexterity:.4f}",
+                "trajectories_executed": self.executed, "trajectories_accepted": self.accepted,
+                "trajectories_refused": self.refused, "clock_offset_ms": f"{self._offset_ns / MS:g}"}
 
     def _diagnose(self) -> None:
         """The 1 Hz status, with each endpoint's own count of matched peers (see planner_node)."""
         values = self._values()
         problems = self._setup.problems()
-        level = "error" if values["state"] == "error" else "warn" if problems else "ok"
+        level = "error" if values["state"] in ("error", "holding") else "warn" if problems else "ok"
         self.diagnostics.report(protocol.EXECUTION_STATUS, level, values["state"], {
             **values, **problems, "trajectory_publishers": self.sub_trajectory.get_publisher_count(),
             "joint_states_subscribers": self.pub_joints.get_subscription_count(),
@@ -234,12 +336,13 @@ class ControllerNode(Node):
         self._inbox.put(None)
         if self._ticker.is_alive():
             self._ticker.join(timeout=2.0)
-        self._validator.join(timeout=2.0)
+        self._decoder.join(timeout=2.0)
         return super().destroy_node()
 
 
-HELP = help_text("controller_node", "A simulated 3(P)RRR that executes joint trajectories like a "
-                 "joint_trajectory_controller (validated, stamped take-over).", PARAMETERS, TOPICS)
+HELP = help_text("controller_node", "Jazzy's joint_trajectory_controller (topic interface) over a model of "
+                 "ros2_control hardware ('ideal', 'lag', 'mock'), with joint_state_broadcaster's joint_states.",
+                 PARAMETERS, TOPICS)
 
 
 def main(args=None) -> int:

@@ -65,8 +65,10 @@ class TrajectoryArrays:
         time_from_start of each point, s.
     counts : ndarray of int64, shape (T, 4)
         Lengths of each point's positions, velocities, accelerations and effort.
-    positions, velocities, accelerations : ndarray of float64, shapes (counts[:, j].sum(),)
+    positions, velocities, accelerations, effort : ndarray of float64, shapes (counts[:, j].sum(),)
         All points' values, concatenated in message order.
+    times_ns : ndarray of int64, shape (T,)
+        time_from_start of each point, exactly, ns (sec * 1e9 + nanosec).
     """
 
     stamp: tuple[int, int]
@@ -77,6 +79,8 @@ class TrajectoryArrays:
     positions: np.ndarray
     velocities: np.ndarray
     accelerations: np.ndarray = dataclasses.field(default_factory=lambda: np.empty(0))
+    effort: np.ndarray = dataclasses.field(default_factory=lambda: np.empty(0))
+    times_ns: np.ndarray = dataclasses.field(default_factory=lambda: np.empty(0, np.int64))
 
 
 @dataclass(frozen=True)
@@ -133,10 +137,11 @@ def joint_trajectory_arrays(msg: JointTrajectory) -> TrajectoryArrays:
     pos = np.concatenate([empty, *(np.asarray(p.positions, dtype=np.float64) for p in pts)])
     vel = np.concatenate([empty, *(np.asarray(p.velocities, dtype=np.float64) for p in pts)])
     acc = np.concatenate([empty, *(np.asarray(p.accelerations, dtype=np.float64) for p in pts)])
+    eff = np.concatenate([empty, *(np.asarray(p.effort, dtype=np.float64) for p in pts)])
     return TrajectoryArrays(stamp=(int(msg.header.stamp.sec), int(msg.header.stamp.nanosec)),
                             frame_id=msg.header.frame_id, joint_names=tuple(msg.joint_names),
                             times=tfs[:, 0] + tfs[:, 1] * 1e-9, counts=counts, positions=pos, velocities=vel,
-                            accelerations=acc)
+                            accelerations=acc, effort=eff, times_ns=tfs[:, 0] * 1_000_000_000 + tfs[:, 1])
 
 
 def check_trajectory(ta: TrajectoryArrays, joint_names, lower, upper,

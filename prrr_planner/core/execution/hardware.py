@@ -158,6 +158,15 @@ class LoopRecord:
     commands: np.ndarray
 
 
+@dataclass(frozen=True, eq=False)
+class Cycle:
+    """One controller manager cycle: the messages' validations (in order), the reading and the command."""
+
+    validations: tuple
+    reading: StateReading
+    command: object
+
+
 class ControlLoop:
     """The controller manager's cycle at a fixed period: read -> controller.update -> write.
 
@@ -171,6 +180,19 @@ class ControlLoop:
         self.time_ns = int(start_ns)
         controller.activate(self.time_ns, hardware.read(self.time_ns))
 
+    def cycle(self, now_ns: int, messages=()) -> Cycle:
+        """One cycle at ``now_ns``: ``receive`` the (receipt time ns, message) pairs, then read -> update -> write.
+
+        Receipt times are the controller's clock when each message reached it (at or before ``now_ns``);
+        the cycle time need not be a multiple of the period (a node ticking on a real clock).
+        """
+        validations = tuple(self.controller.receive(msg, int(receipt_ns)) for receipt_ns, msg in messages)
+        self.time_ns = int(now_ns)
+        reading = self.hardware.read(self.time_ns)
+        command = self.controller.update(self.time_ns, reading)
+        self.hardware.write(command)
+        return Cycle(validations, reading, command)
+
     def run(self, end_ns: int, messages=()) -> LoopRecord:
         """Cycle from the next period up to ``end_ns``; ``messages`` are (receipt time ns, message) pairs.
 
@@ -180,13 +202,11 @@ class ControlLoop:
         pending = sorted(messages, key=lambda m: m[0])
         times, pos, vel, cmd = [], [], [], []
         while self.time_ns + self.period_ns <= end_ns:
-            self.time_ns += self.period_ns
-            while pending and pending[0][0] <= self.time_ns:
-                receipt_ns, msg = pending.pop(0)
-                self.controller.receive(msg, receipt_ns)
-            reading = self.hardware.read(self.time_ns)
-            command = self.controller.update(self.time_ns, reading)
-            self.hardware.write(command)
+            now = self.time_ns + self.period_ns
+            due = []
+            while pending and pending[0][0] <= now:
+                due.append(pending.pop(0))
+            command = self.cycle(now, due).command
             times.append(self.time_ns)
             pos.append(self.hardware.positions.copy())
             vel.append(self.hardware.velocities.copy())

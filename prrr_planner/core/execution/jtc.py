@@ -194,7 +194,9 @@ class JointTrajectoryController:
     hardware at ``now_ns`` (an object with ``positions`` and, per state interface, ``velocities`` and
     ``accelerations``) and write the returned :class:`Command` to it. The attributes ``state_desired``,
     ``state_current`` and ``state_error`` are JTC's (what ``~/controller_state`` publishes); ``log`` holds
-    what it logged; ``holding`` is ``rt_is_holding_``.
+    what it logged; ``holding`` is ``rt_is_holding_``. After each update, ``taken_over`` is the message that
+    update took over (None if it kept the running one) and ``past_last_point`` whether its command was
+    sampled past the running trajectory's last point (what a diagnostic calls "done").
     """
 
     def __init__(self, params: JtcParams):
@@ -241,6 +243,8 @@ class JointTrajectoryController:
         self.holding = True
         self.traj_time_ns = now_ns
         self._last_update_ns = now_ns
+        self.taken_over: JointTrajectory | None = None
+        self.past_last_point = True
         self.cmd_timeout = 0.0
         if self.params.cmd_timeout > 0.0:
             if self.params.cmd_timeout > self.goal_time_tolerance:
@@ -265,8 +269,9 @@ class JointTrajectoryController:
         """One ``update(time, period)``: returns the command interfaces' values after it."""
         period_ns = now_ns - self._last_update_ns
         self._last_update_ns = now_ns
+        self.taken_over = None
         if self._latest is not self._source:
-            self._source = self._latest
+            self._source = self.taken_over = self._latest
             local = self._sort_to_local_joint_order(self._fill_partial_goal(self._latest))
             self.trajectory = Trajectory(local.points, local.stamp_ns)
         self.state_current = self._read(state)
@@ -286,6 +291,7 @@ class JointTrajectoryController:
         if desired.valid:
             self.state_desired = desired.point
         ahead = traj.sample(self.traj_time_ns + self.update_period_ns, method, False)
+        self.past_last_point = ahead.valid and ahead.end_index == len(traj.points)
         if not ahead.valid:
             return self._unchanged()
         violated, within_goal_time = self._check(now_ns, ahead, first_sample)

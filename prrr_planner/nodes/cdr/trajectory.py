@@ -94,7 +94,7 @@ def _trajectory_points(body, e: str, what: str, head) -> TrajectoryArrays:
     f8, i4, u4 = np.dtype(e + "f8"), np.dtype(e + "i4"), np.dtype(e + "u4")
     if t == 0:
         return TrajectoryArrays(stamp, frame_id, names, np.empty(0), np.empty((0, 4), np.int64), np.empty(0),
-                                np.empty(0))
+                                np.empty(0), np.empty(0), np.empty(0), np.empty(0, np.int64))
     counts = _point_counts(body, s0, e, what)
     layout0 = _point_layout(s0, counts)
     s1 = s0 + layout0[3]
@@ -114,19 +114,24 @@ def _trajectory_points(body, e: str, what: str, head) -> TrajectoryArrays:
     sec = np.concatenate([_strided(body, s + lay[2], m, stride, i4) for s, m, lay in groups])
     nanosec = np.concatenate([_strided(body, s + lay[2] + 4, m, stride, u4) for s, m, lay in groups])
     return TrajectoryArrays(stamp, frame_id, names, sec + nanosec * 1e-9,
-                            np.broadcast_to(np.array(counts, np.int64), (t, 4)), column(0), column(1), column(2))
+                            np.broadcast_to(np.array(counts, np.int64), (t, 4)), column(0), column(1), column(2),
+                            column(3), sec.astype(np.int64) * 1_000_000_000 + nanosec.astype(np.int64))
 
 
-def decode_trajectory_arrays(data) -> TrajectoryArrays:
+def decode_trajectory_arrays(data, max_points: int | None = None) -> TrajectoryArrays:
     """Decode serialized trajectory_msgs/JointTrajectory bytes into :class:`TrajectoryArrays` (no checks).
 
-    Raises MessageError for garbled or truncated bytes.
+    Raises MessageError for garbled or truncated bytes, and for more than ``max_points`` points (checked
+    before any point is decoded; None for no limit).
     """
     what = "trajectory_msgs/JointTrajectory"
     e, body = _body(data, what)
     try:
         with _garbled(what):
-            return _trajectory_points(body, e, what, _trajectory_head(body, e, what))
+            head = _trajectory_head(body, e, what)
+            if max_points is not None and head[3] > max_points:
+                raise MessageError(f"trajectory has {head[3]} points, more than max_waypoints = {max_points}")
+            return _trajectory_points(body, e, what, head)
     except _Irregular:
         pass
     with _garbled(what):
@@ -243,8 +248,8 @@ def encode_joint_trajectory(joint_names, times, positions, velocities, frame_id:
     return ENCAPSULATION + body.tobytes()
 
 
-def encode_joint_state(names, position, velocity, frame_id: str, stamp) -> bytes:
-    """Serialized sensor_msgs/JointState (little-endian CDR), effort empty.
+def encode_joint_state(names, position, velocity, frame_id: str, stamp, effort=None) -> bytes:
+    """Serialized sensor_msgs/JointState (little-endian CDR).
 
     Parameters
     ----------
@@ -253,6 +258,7 @@ def encode_joint_state(names, position, velocity, frame_id: str, stamp) -> bytes
     velocity : array_like, shape (K,) or (0,), or None for none (m/s or rad/s).
     frame_id : header frame.
     stamp : builtin_interfaces/Time or (sec, nanosec).
+    effort : array_like, shape (K,) or (0,), or None for none (N or N m).
     """
     b = _Blocks()
     b.stamp(*stamp_parts(stamp))
@@ -260,5 +266,5 @@ def encode_joint_state(names, position, velocity, frame_id: str, stamp) -> bytes
     b.strings(list(names))
     b.doubles(position)
     b.doubles(() if velocity is None else velocity)
-    b.u32(0)
+    b.doubles(() if effort is None else effort)
     return ENCAPSULATION + b.join()
