@@ -126,7 +126,8 @@ def test_an_unknown_key_is_reported_once_with_the_nearest_name(tmp_path, domain_
         text = log_path.read_text()
         warnings = [line for line in text.splitlines() if "unknown parameter" in line]
         assert len(warnings) == 1 and "WARN" in warnings[0], text
-        assert "'update_ratee' (did you mean 'update_rate'?)" in warnings[0] and "max_waypoints" not in warnings[0], text
+        assert "'update_ratee' (did you mean 'update_rate'?)" in warnings[0], text
+        assert "max_waypoints" not in warnings[0], text
         assert proc.poll() is None, text
     finally:
         assert _stop(proc) == 0, log_path.read_text()
