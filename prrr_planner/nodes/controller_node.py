@@ -7,7 +7,7 @@ Topics (relative names resolve in the node's namespace)
 joint_states (sensor_msgs/JointState, out): as joint_state_broadcaster publishes them, at ``update_rate``,
     stamped with the controller's clock: NaN velocities without a velocity state interface, NaN efforts.
 ~/end_effector_pose (geometry_msgs/PoseStamped, out): the platform pose, forward kinematics of the
-    hardware's true joint positions.
+    hardware's true joint positions, at ``update_rate`` while they change and 10 Hz at rest.
 ~/robot_markers (visualization_msgs/MarkerArray, out, latched): the robot (rails, links, platform), ~20 Hz
     while it moves.
 /diagnostics (diagnostic_msgs/DiagnosticArray, out): ``<node>: execution``, an extra beside JTC's
@@ -45,7 +45,7 @@ from prrr_planner.core.execution.jtc import JointTrajectoryController
 from prrr_planner.core.execution.state import RobotState
 from prrr_planner.core.kinematics.robot import Robot
 from prrr_planner.nodes import protocol
-from prrr_planner.nodes.cdr import encode_joint_state
+from prrr_planner.nodes.cdr import encode_joint_state, encode_pose_stamped, restamp
 from prrr_planner.nodes.common import (
     COMMANDS,
     LATCHED,
@@ -65,7 +65,7 @@ from prrr_planner.nodes.controller_settings import (
     joint_list,
     with_joints,
 )
-from prrr_planner.nodes.conversions import MessageError, pose_msg
+from prrr_planner.nodes.conversions import MessageError
 from prrr_planner.nodes.jtc_messages import decode_jtc_message
 from prrr_planner.nodes.markers import robot_markers
 from prrr_planner.nodes.spin import run
@@ -73,6 +73,7 @@ from prrr_planner.resources import default_robot_yaml
 
 __all__ = ["PARAMETERS", "TOPICS", "ControllerNode", "main", "robot_markers"]
 MARKER_RATE_HZ = 20.0         # robot markers while it moves
+POSE_REST_RATE_HZ = 10.0      # the pose at rest (every change is published); its readers need no more
 
 TOPICS = [("in", "~/joint_trajectory", "trajectory_msgs/JointTrajectory"),
           ("out", "joint_states", "sensor_msgs/JointState"),
@@ -155,6 +156,8 @@ class ControllerNode(Node):
         self.accepted = self.refused = self.executed = 0
         self._ticks = 0
         self._max_error = 0.0
+        self._states_key = self._pose_key = None     # what the cached encoded messages hold
+        self._rest_every = max(int(round(self.settings.jtc.update_rate / POSE_REST_RATE_HZ)), 1)
 
     def _now_ns(self) -> int:
         """The controller's clock: ROS time + ``clock_offset_ms``."""
@@ -270,10 +273,7 @@ class ControllerNode(Node):
                 self.diagnostics.report(protocol.EXECUTION_STATUS, "ok", "trajectory done", {
                     **self._values(), protocol.TRAJECTORY_STAMP: self.running.key})
         moved = self._follow()
-        stamp = (now // protocol.NS_PER_S, now % protocol.NS_PER_S)
-        js = self.hardware.joint_states()
-        self.pub_joints.publish(encode_joint_state(js.name, js.position, js.velocity, "", stamp, js.effort))
-        self._publish_pose(stamp)
+        self._publish_states(now)
         self._ticks += 1
         if moved and self._ticks % max(int(round(self.settings.jtc.update_rate / MARKER_RATE_HZ)), 1) == 0:
             self._publish_markers()
@@ -300,11 +300,23 @@ class ControllerNode(Node):
             self.diagnostics.report(protocol.EXECUTION_STATUS, "error", followed.problem, {**self._values(), **key})
         return True
 
-    def _publish_pose(self, stamp) -> None:
-        ps = PoseStamped(pose=pose_msg(self.pose))
-        ps.header.stamp.sec, ps.header.stamp.nanosec = stamp
-        ps.header.frame_id = self.get_parameter("frame_id").value
-        self.pub_pose.publish(ps)
+    def _publish_states(self, now: int) -> None:
+        """joint_states and the pose at ``now``; a message whose content did not change is only restamped."""
+        sec, nanosec = now // protocol.NS_PER_S, now % protocol.NS_PER_S
+        r = self.hardware.last_reading
+        key = (r.positions.tobytes(), None if r.velocities is None else r.velocities.tobytes())
+        if key != self._states_key:
+            js = self.hardware.joint_states()
+            self._states_key = key
+            self._states_bytes = encode_joint_state(js.name, js.position, js.velocity, "", (sec, nanosec), js.effort)
+        self.pub_joints.publish(restamp(self._states_bytes, sec, nanosec))
+        frame = self.get_parameter("frame_id").value
+        key = (self.pose.tobytes(), frame)
+        if key != self._pose_key:
+            self._pose_key, self._pose_bytes = key, encode_pose_stamped(self.pose, frame)
+        elif self._ticks % self._rest_every:
+            return                             # at rest: the same pose at POSE_REST_RATE_HZ only
+        self.pub_pose.publish(restamp(self._pose_bytes, sec, nanosec))
 
     def _publish_markers(self) -> None:
         joints = self.hardware.positions[self.settings.order]

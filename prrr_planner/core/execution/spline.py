@@ -218,6 +218,7 @@ class Trajectory:
         self.last_sample_index = 0
         self.time_before_ns = 0
         self.state_before: TrajectoryPoint | None = None
+        self._after_last: TrajectoryPoint | None = None
 
     def set_point_before(self, time_ns: int, point: TrajectoryPoint) -> None:
         """The state the spline to the first waypoint starts from (JTC: ``set_point_before_trajectory_msg``).
@@ -265,8 +266,9 @@ class Trajectory:
                 return TrajectorySample(True, out, i, i + 1)
         # Jazzy sets the index here also for a look-ahead sample (Rolling only when monotonic).
         self.last_sample_index = last
-        end = pts[last]
-        zeros = np.zeros(end.positions.size)
-        out = end.replace(**{f: zeros for f in ("velocities", "accelerations", "effort")
-                             if getattr(end, f).size == 0})
-        return TrajectorySample(True, out, last, last + 1)
+        if self._after_last is None:          # the same every cycle after the end: built once (idle cost)
+            end = pts[last]
+            zeros = np.zeros(end.positions.size)
+            self._after_last = end.replace(**{f: zeros for f in ("velocities", "accelerations", "effort")
+                                              if getattr(end, f).size == 0})
+        return TrajectorySample(True, self._after_last, last, last + 1)

@@ -15,8 +15,8 @@ scalar reads and all the others through strided numpy views, and fall back to
 raise :class:`~prrr_planner.nodes.conversions.MessageError`, never anything else.
 """
 
-from prrr_planner.nodes.cdr.base import ENCAPSULATION, header_stamp
-from prrr_planner.nodes.cdr.path import decode_path, encode_path
+from prrr_planner.nodes.cdr.base import ENCAPSULATION, header_stamp, restamp
+from prrr_planner.nodes.cdr.path import decode_path, encode_path, encode_pose_stamped
 from prrr_planner.nodes.cdr.trajectory import (
     decode_joint_trajectory,
     decode_trajectory_arrays,
@@ -25,4 +25,4 @@ from prrr_planner.nodes.cdr.trajectory import (
 )
 
 __all__ = ["ENCAPSULATION", "decode_joint_trajectory", "decode_path", "decode_trajectory_arrays", "encode_joint_state",
-           "encode_joint_trajectory", "encode_path", "header_stamp"]
+           "encode_joint_trajectory", "encode_path", "encode_pose_stamped", "header_stamp", "restamp"]

@@ -128,6 +128,15 @@ def header_stamp(data) -> tuple[int, int] | None:
 
 
 # -- writing --------------------------------------------------------------------------------------
+def restamp(data: bytes, sec: int, nanosec: int) -> bytes:
+    """Serialized little-endian bytes of a message that starts with a std_msgs/Header, with another stamp.
+
+    A message published again with only its time changed (joint states and a pose at rest) is not
+    encoded again: the stamp is the first field, bytes 4..12 after the encapsulation header's start.
+    """
+    return data[:4] + struct.pack("<iI", sec, nanosec) + data[12:]
+
+
 def _utf8(text: str) -> bytes:
     """A str as a CDR string's bytes: UTF-8, cut at the first NUL (as rclpy serializes it)."""
     return str(text).encode("utf-8").split(b"\0", 1)[0]

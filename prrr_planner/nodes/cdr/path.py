@@ -147,3 +147,21 @@ def encode_path(poses, frame_id: str, stamp=(0, 0)) -> bytes:
             _strided(body, start + 12, m, stride, _U1, length)[:] = np.frombuffer(name, np.uint8)
             _strided(body, start + d, m, stride, "<f8", 7)[:] = rows
     return ENCAPSULATION + body.tobytes()
+
+
+def encode_pose_stamped(pose, frame_id: str, stamp=(0, 0)) -> bytes:
+    """Serialized geometry_msgs/PoseStamped (little-endian CDR) of a planar pose.
+
+    Parameters
+    ----------
+    pose : array_like, shape (3,)
+        x [m], y [m], φ [rad] (z = 0, the quaternion of the yaw).
+    frame_id : header frame.
+    stamp : builtin_interfaces/Time, (sec, nanosec) or None (0).
+    """
+    x, y, phi = (float(v) for v in pose)
+    b = _Blocks()
+    b.stamp(*stamp_parts(stamp))
+    b.string(frame_id)
+    b.raw(np.array([x, y, 0.0, 0.0, 0.0, np.sin(0.5 * phi), np.cos(0.5 * phi)], dtype="<f8").tobytes(), 8)
+    return ENCAPSULATION + b.join()
