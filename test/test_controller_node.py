@@ -1,4 +1,4 @@
-"""The controller node in-process (real rclpy, no DDS peers): execution failures and the robot markers."""
+"""The controller node in-process (real rclpy, no DDS peers): its cycle driven by the test, and the robot markers."""
 
 from __future__ import annotations
 
@@ -12,62 +12,75 @@ rclpy = pytest.importorskip("rclpy", reason="ROS 2 Jazzy (rclpy) is not installe
 
 from rclpy.context import Context  # noqa: E402
 
-from prrr_planner.core.execution.trajectory import JointTrajectory  # noqa: E402
+from prrr_planner.core.execution.assembly_monitor import FK_FAILED  # noqa: E402
 from prrr_planner.core.kinematics.robot import Robot  # noqa: E402
 from prrr_planner.nodes.cdr import encode_joint_trajectory  # noqa: E402
-from prrr_planner.nodes.controller_node import ControllerNode  # noqa: E402
+from prrr_planner.nodes.common import stamp_key_of  # noqa: E402
+from prrr_planner.nodes.controller_node import ControllerNode, Received  # noqa: E402
+from prrr_planner.nodes.jtc_messages import decode_jtc_message  # noqa: E402
 from prrr_planner.nodes.markers import robot_markers  # noqa: E402
 
 ROBOT = Robot.from_yaml(ROBOT_YAML)
 
 
 @pytest.fixture
-def controller():
+def controller(domain_id):
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=0)
+    rclpy.init(context=ctx, domain_id=int(domain_id))
     node = ControllerNode(context=ctx)
+    node._stop.set()                       # the test drives the cycles itself
+    node._ticker.join()
+    reports = []
+    node.diagnostics.report = lambda what, level, message, values: reports.append((level, message, values))
     try:
-        yield node
+        yield node, reports
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
 
 
-def elbow_flipped(joints, pose):
-    cfg = ROBOT.config
-    p = ROBOT.platform_joints(pose)
-    d = np.array([p.px[0, 0], p.py[0, 0]]) - (cfg.base_joints[0] + joints[0] * cfg.rail_directions[0])
-    out = joints.copy()
-    out[3] = 2 * np.arctan2(d[1], d[0]) - joints[3]
-    return out
+def hand_over(node, data: bytes, receipt_ns: int) -> None:
+    """What the decoder thread does with a message that reached the controller."""
+    node._received.append(Received(receipt_ns, decode_jtc_message(data), stamp_key_of(data)))
 
 
-def test_a_failure_during_execution_holds_the_last_assembled_state(controller):
-    """Bypassing validation, a motion that cannot be assembled is executed: the robot holds, no jam."""
-    sim = controller.sim
-    here, pose = sim.joints.copy(), sim.pose.copy()
-    flip = JointTrajectory(np.array([0.0, 1.0]), np.vstack([here, elbow_flipped(here, pose)]), np.zeros((2, 6)),
-                           poses=np.vstack([pose, pose]))
-    now = controller.get_clock().now().nanoseconds
-    with sim.lock:
-        sim.timeline.switch(now - 500_000_000, flip)              # half-way through the flip
-    controller._tick()
-    assert sim.state == "error" and "holding the last pose" in sim.reason
-    np.testing.assert_array_equal(sim.joints, here)              # the last assembled state
-    np.testing.assert_array_equal(sim.pose, pose)
-    assert sim.timeline.segments == ()
-    for _ in range(3):                                           # and it stays there
-        controller._tick()
-        np.testing.assert_array_equal(sim.joints, here)
-    # The next valid trajectory starts from the held state: accepted and executed.
-    target = here + np.r_[0.004, 0.0, 0.0, 0.0, 0.0, 0.0]
-    controller._accept(encode_joint_trajectory(ROBOT.config.joint_names, [0.0, 0.2], [here, target], None,
-                                               "prrr_base"))
-    assert sim.accepted == 1 and len(sim.timeline.segments) == 1
-    start = sim.timeline.segments[0].start_ns
-    with sim.lock:
-        sample = sim.timeline.sample(start + 300_000_000)
-    np.testing.assert_array_equal(sample.positions, target)
+def cycle(node, t_ns: int) -> None:
+    node._now_ns = lambda: t_ns
+    node._tick()
+
+
+def test_a_platform_that_cannot_be_followed_is_an_error_and_the_next_trajectory_runs(controller):
+    """JTC moves the joints where no linkage closes (it does not check kinematics): reported, not hidden."""
+    node, reports = controller
+    home = node.hardware.positions.copy()
+    far = home.copy()
+    far[0] = 3.0                                                 # beyond any reach of chain 1
+    t = node.loop.time_ns + 10_000_000
+    hand_over(node, encode_joint_trajectory(ROBOT.config.joint_names, [0.1], far[None], None, "f"), t)
+    for k in range(30):
+        cycle(node, t + k * 10_000_000)
+    levels = [(level, message) for level, message, _ in reports]
+    assert levels[0][0] == "ok" and levels[0][1].startswith("accepted")
+    failed = [m for level, m in levels if level == "error"]
+    assert failed == [FK_FAILED], levels                         # once, not every cycle
+    assert node.state == "error" and node.reason == FK_FAILED
+    np.testing.assert_array_equal(node.hardware.positions, far)  # JTC executed it all the same
+    assert node.pose.tolist() != [0.0, 0.0, 0.0]
+    t += 30 * 10_000_000
+    hand_over(node, encode_joint_trajectory(ROBOT.config.joint_names, [0.3], home[None], None, "f"), t)
+    for k in range(40):
+        cycle(node, t + k * 10_000_000)
+    messages = [m for _, m, _ in reports]
+    # The way back crosses the same unreachable joints: reported again (once), done at home.
+    assert messages[3:] == [messages[0], FK_FAILED, "trajectory done"], messages
+    np.testing.assert_array_equal(node.hardware.positions, home)
+    np.testing.assert_allclose(node.pose, ROBOT.config.home_pose, atol=1e-12)
+    assert node.state == "error"                                 # until a trajectory runs cleanly
+    t += 40 * 10_000_000
+    hand_over(node, encode_joint_trajectory(ROBOT.config.joint_names, [0.2], (home + 1e-3)[None], None, "f"), t)
+    for k in range(30):
+        cycle(node, t + k * 10_000_000)
+    assert [m for _, m, _ in reports][6:] == [messages[0], "trajectory done"] and node.state == "done"
 
 
 def test_robot_markers_are_the_kinematics(controller):
@@ -75,7 +88,7 @@ def test_robot_markers_are_the_kinematics(controller):
     lam = np.array([0.05, 0.1, -0.05])
     theta = ROBOT.inverse_kinematics(pose[None], lam).theta[0]
     joints = np.r_[lam, theta]
-    arr = robot_markers(ROBOT, pose, joints, "prrr_base", controller.get_clock().now().to_msg())
+    arr = robot_markers(ROBOT, pose, joints, "prrr_base", controller[0].get_clock().now().to_msg())
     assert all(m.header.frame_id == "prrr_base" for m in arr.markers)
     assert len({(m.ns, m.id) for m in arr.markers}) == len(arr.markers)
     cfg = ROBOT.config

@@ -129,3 +129,20 @@ def test_a_mock_robot_replaced_mid_motion_is_bridged_from_rest():
                                                     TrajectoryPoint(S, [0.5, -0.5], [0.0, 0.0])])
     loop.run(T0 + 520 * MS, [(T0 + 505 * MS, later)])
     np.testing.assert_array_equal(c.trajectory.state_before.velocities, [0.0, 0.0])
+
+
+def test_one_cycle_receives_in_order_then_reads_updates_and_writes():
+    """ControlLoop.cycle at any time (a node on a real clock): the messages' validations, the reading, the command."""
+    c = JointTrajectoryController(JtcParams(joints=NAMES))
+    hw = Hardware(HardwareConfig("ideal"), NAMES, [0.0, 0.0], T0)
+    loop = ControlLoop(c, hw, T0)
+    bad = JointTrajectory(NAMES[:1], 0, (TrajectoryPoint(S, [1.0]),))
+    good = JointTrajectory(NAMES, 0, (TrajectoryPoint(100 * MS, [0.5, -0.5]),))
+    out = loop.cycle(T0 + 7 * MS, [(T0 + 3 * MS, bad), (T0 + 5 * MS, good)])
+    assert [v.ok for v in out.validations] == [False, True] and c.taken_over is good
+    assert out.reading.time_ns == T0 + 7 * MS and loop.time_ns == T0 + 7 * MS
+    np.testing.assert_array_equal(out.reading.positions, [0.0, 0.0])    # read before this update's command
+    np.testing.assert_array_equal(hw.positions, [0.0, 0.0])
+    np.testing.assert_array_equal(out.command.positions, c.command.positions)
+    assert 0.0 < out.command.positions[0] < 0.5                         # the bridge, one period ahead
+    assert loop.cycle(T0 + 13 * MS).reading.positions[0] == out.command.positions[0]    # written, then read

@@ -300,3 +300,31 @@ def test_positions_and_accelerations_without_velocities_command_zero():
     assert c.receive(m, T0).ok
     cmd = c.update(T0 + 10 * MS, state)
     np.testing.assert_array_equal(cmd.positions, np.zeros(3))
+
+
+def test_each_update_says_what_it_took_over_and_whether_it_passed_the_last_point():
+    """The node's diagnostics read these: the message taken over in this update, and "done"."""
+    c, state = activated(params())
+    assert c.taken_over is None and c.past_last_point                   # holding since the activation
+    c.update(T0 + 10 * MS, state)
+    hold = c.taken_over                                                 # the activation's hold, at the first update
+    assert hold is not None and hold.stamp_ns == 0 and len(hold.points) == 1
+    c.update(T0 + 15 * MS, state)
+    assert c.taken_over is None
+    good = published(100 * MS, [[1.2, 2.2, 3.2], [1.3, 2.3, 3.3]])
+    c.receive(good, T0 + 15 * MS)
+    c.update(T0 + 20 * MS, state)
+    assert c.taken_over is good and not c.past_last_point
+    c.update(T0 + 30 * MS, state)
+    assert c.taken_over is None and not c.past_last_point               # the same trajectory runs on
+    t = T0 + 30 * MS
+    while not c.past_last_point:
+        t += 10 * MS
+        c.update(t, state)
+    # Taken over at T0 + 20 ms: the last point at + 200 ms; the command one period ahead reaches it 10 ms early.
+    assert t == T0 + 210 * MS
+    first, second = published(100 * MS, [[1.0, 2.0, 3.0]]), published(100 * MS, [[1.1, 2.0, 3.0]])
+    c.receive(first, t + 1 * MS)
+    c.receive(second, t + 2 * MS)
+    c.update(t + 10 * MS, state)
+    assert c.taken_over is second                                       # replaced before any update took it
