@@ -4,7 +4,8 @@
     ros2 topic pub --once /robot2/prrr_planner/path nav_msgs/msg/Path "{...}"   # moves robot2 only
 
 Every robot is one include of prrr.launch.py (in its own scope), so both files start the same nodes with
-the same arguments; params_file, variant, map_file, start_controller and log_level apply to all robots.
+the same arguments; params_file, variant, map_file, hardware, velocity_state, start_controller and log_level
+apply to all robots.
 """
 
 import os
@@ -25,10 +26,13 @@ ARGUMENTS = (
      "parameters of every robot's nodes (keyed /**/prrr_planner and /**/prrr_controller)"),
     ("variant", "", "planner variant u/s, c/s, u/m or c/m ('' = the params file's value, c/m in the shipped one)"),
     ("map_file", "", "radius map .npz ('' = the params file's value)"),
+    ("hardware", "", "every simulated controller's hardware model: ideal, lag or mock ('' = the params file's value)"),
+    ("velocity_state", "", "whether the simulated hardware has a velocity state interface: true or false ('' = the "
+     "params file's value)"),
     ("start_controller", "true", "start a simulated controller per robot"),
     ("log_level", "info", "log level of every node's logger (not rcl's): debug, info, warn, error or fatal"),
 )
-FORWARDED = ("params_file", "variant", "map_file", "start_controller", "log_level")
+FORWARDED = ("params_file", "variant", "map_file", "hardware", "velocity_state", "start_controller", "log_level")
 
 
 def _robots(context):

@@ -2,6 +2,7 @@
 
     ros2 launch prrr_planner prrr.launch.py
     ros2 launch prrr_planner prrr.launch.py namespace:=robot1 variant:=u/m log_level:=debug
+    ros2 launch prrr_planner prrr.launch.py hardware:=lag velocity_state:=false   # a lagging servo, position state
     ros2 launch prrr_planner prrr.launch.py start_controller:=false   # next to a real joint_trajectory_controller
 
 With ``start_controller:=false`` the planner sends its trajectories to ``<controller_name>/joint_trajectory``
@@ -9,7 +10,9 @@ in the same namespace; set ``controller_name`` in a copy of ``config/planner.yam
 ``params_file``. A ros2_control controller publishes none of the simulated controller's diagnostics, so
 then the planner also gets ``confirm_with_controller: false``. ``variant`` and ``map_file`` override the
 params file only when given: their default '' keeps the params file's value, so an edited params file is
-never silently overridden by a launch default.
+never silently overridden by a launch default. The same holds for the simulated controller's
+``hardware`` (ideal, lag, mock) and ``velocity_state`` (true: state interfaces position and velocity;
+false: position only, so joint_states carry NaN velocities as joint_state_broadcaster publishes them).
 
 A ``params_file`` that is missing or unreadable stops the launch before any node starts (launch_ros
 would only warn and start the nodes on their defaults); if either node exits with an error (it refused
@@ -38,6 +41,9 @@ ARGUMENTS = (
      "parameters of both nodes (keyed /**/prrr_planner and /**/prrr_controller)"),
     ("variant", "", "planner variant u/s, c/s, u/m or c/m ('' = the params file's value, c/m in the shipped one)"),
     ("map_file", "", "radius map .npz ('' = the params file's value; '' there = the shipped map for the robot's r)"),
+    ("hardware", "", "the simulated controller's hardware model: ideal, lag or mock ('' = the params file's value)"),
+    ("velocity_state", "", "whether the simulated hardware has a velocity state interface: true or false ('' = the "
+     "params file's value)"),
     ("start_controller", "true",
      "start the simulated controller; false to run next to a real ros2_control joint_trajectory_controller"),
     ("log_level", "info", "log level of both nodes' loggers (not rcl's): debug, info, warn, error or fatal"),
@@ -50,6 +56,29 @@ def _overrides(context):
     overrides = {name: value for name, value in values.items() if value}
     if not IfCondition(LaunchConfiguration("start_controller")).evaluate(context):
         overrides["confirm_with_controller"] = False
+    return [overrides] if overrides else []
+
+
+HARDWARE = ("ideal", "lag", "mock")
+VELOCITY_STATE = {"true": ["position", "velocity"], "false": ["position"]}
+
+
+def controller_overrides(context) -> list[dict]:
+    """The controller parameters ``hardware:=`` and ``velocity_state:=`` set, as a list of at most one dict.
+
+    Raises ValueError (one line) for a value outside the choices, before any node starts.
+    """
+    hardware = LaunchConfiguration("hardware").perform(context)
+    velocity = LaunchConfiguration("velocity_state").perform(context).lower()
+    overrides = {}
+    if hardware:
+        if hardware not in HARDWARE:
+            raise ValueError(f"hardware:={hardware}: give one of {', '.join(HARDWARE)}")
+        overrides["hardware"] = hardware
+    if velocity:
+        if velocity not in VELOCITY_STATE:
+            raise ValueError(f"velocity_state:={velocity}: give true or false")
+        overrides["state_interfaces"] = VELOCITY_STATE[velocity]
     return [overrides] if overrides else []
 
 
@@ -91,7 +120,7 @@ def _nodes(context):
                    parameters=[params_file, *_overrides(context)], output="screen", emulate_tty=True,
                    ros_arguments=["--log-level", f"{logger_name(context, namespace, 'prrr_planner')}:={level}"])
     controller = Node(package=PACKAGE, executable="controller_node", name="prrr_controller", namespace=namespace,
-                      parameters=[params_file], output="screen", emulate_tty=True,
+                      parameters=[params_file, *controller_overrides(context)], output="screen", emulate_tty=True,
                       ros_arguments=["--log-level", f"{logger_name(context, namespace, 'prrr_controller')}:={level}"],
                       condition=IfCondition(LaunchConfiguration("start_controller")))
     actions = []

@@ -152,7 +152,7 @@ class ControllerNode(Node):
         self.pose = rest.pose
         self.state, self.reason = "idle", ""
         self.running: Received | None = None   # the trajectory the JTC runs (None: nothing, or JTC's own hold)
-        self._done = self._problem_reported = False
+        self._done = self._ending = self._problem_reported = False
         self.accepted = self.refused = self.executed = 0
         self._ticks = 0
         self._max_error = 0.0
@@ -220,7 +220,7 @@ class ControllerNode(Node):
                 self._refuse(r.key, v.reason)
             elif self.jtc.taken_over is r.msg:
                 self.accepted += 1
-                self.running, self._done, self._problem_reported = r, False, False
+                self.running, self._done, self._ending, self._problem_reported = r, False, False, False
                 self.state, self.reason, self._max_error = "executing", "", 0.0
                 self.monitor.reset_figures()
                 self.diagnostics.report(protocol.EXECUTION_STATUS, "ok", f"accepted {len(r.msg.points)} points, "
@@ -267,16 +267,23 @@ class ControllerNode(Node):
             self._report_line(line)
         if self.running is not None:
             self._max_error = max(self._max_error, float(np.abs(self.jtc.state_error.positions).max()))
-            if self.jtc.past_last_point and not self._done:
-                self._done, self.state = True, "done" if self.state == "executing" else self.state
-                self.executed += 1
-                self.diagnostics.report(protocol.EXECUTION_STATUS, "ok", "trajectory done", {
-                    **self._values(), protocol.TRAJECTORY_STAMP: self.running.key})
         moved = self._follow()
+        self._report_done()
         self._publish_states(now)
         self._ticks += 1
         if moved and self._ticks % max(int(round(self.settings.jtc.update_rate / MARKER_RATE_HZ)), 1) == 0:
             self._publish_markers()
+
+    def _report_done(self) -> None:
+        """"trajectory done" at the first reading after the last point was commanded (the pose is the end's)."""
+        if self.running is None or self._done:
+            return
+        if self._ending:
+            self._done, self.state = True, "done" if self.state == "executing" else self.state
+            self.executed += 1
+            self.diagnostics.report(protocol.EXECUTION_STATUS, "ok", "trajectory done", {
+                **self._values(), protocol.TRAJECTORY_STAMP: self.running.key})
+        self._ending = self.jtc.past_last_point
 
     def _report_line(self, line) -> None:
         """One of JTC's update-time lines: it holds position (or timed out), reported as an error."""

@@ -90,8 +90,8 @@ def run_one(client, name: str, path: np.ndarray) -> bool:
     error = float(np.hypot(*(end[:2] - path[-1, :2])))
     turn = float(abs(np.angle(np.exp(1j * (end[2] - path[-1, 2])))))
     print(f"   controller done: final pose ({end[0]:.6f}, {end[1]:.6f}, {end[2]:.6f}), off the path's last pose by "
-          f"{error:.2e} m and {turn:.2e} rad; max tracking error along the way {done['max_tracking_error_m']} m "
-          f"(x, y, L·phi); lowest dexterity met {done['min_dexterity']}")
+          f"{error:.2e} m and {turn:.2e} rad; largest joint error against the controller's desired state "
+          f"{done['max_joint_error']} (m, rad); lowest dexterity met {done['min_dexterity']}")
     return True
 
 
