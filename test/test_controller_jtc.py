@@ -17,6 +17,8 @@ rclpy = pytest.importorskip("rclpy", reason="ROS 2 Jazzy (rclpy) is not installe
 
 from conftest import ROBOT_YAML  # noqa: E402
 from independent import independent_fk  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 
 from prrr_planner.core.execution.hardware import ControlLoop, Hardware, HardwareConfig  # noqa: E402
 from prrr_planner.core.execution.jtc import JointTrajectory, JointTrajectoryController, JtcParams  # noqa: E402
@@ -230,7 +232,7 @@ def test_clock_offset_shifts_the_stamps_and_a_delay_holds_the_receipt(domain_id,
         client = run.client
         msg = client.inbox["joint_states"].wait_for(lambda m: True, 5.0, len(client.inbox["joint_states"].messages))
         ahead = (stamp_ns(msg) - client.node.get_clock().now().nanoseconds) / S
-        assert 4.9 < ahead < 5.1, ahead
+        assert 4.7 < ahead < 5.1, ahead               # less the delivery of that message to this client
         mark = client.mark()
         sent = client.node.get_clock().now().nanoseconds + 5 * S
         client.trajectory_pub.publish(ramp_bytes())
@@ -242,4 +244,27 @@ def test_clock_offset_shifts_the_stamps_and_a_delay_holds_the_receipt(domain_id,
         client.trajectory_pub.publish(encode_joint_trajectory(JOINTS, np.arange(1, 7) * 0.1, pos, None, "f"))
         got = answer(client, mark)
         assert got["message"] == "trajectory refused: trajectory has 6 points, more than max_waypoints = 5", got
+        # At runtime: the test knob changes, JTC's and the hardware's parameters are read-only.
+        results = set_params(client, "/offset/prrr_controller", clock_offset_ms=-3000.0)
+        assert results[0].successful, results
+        since = len(client.inbox["joint_states"].messages)
+        time.sleep(0.2)
+        msg = client.inbox["joint_states"].wait_for(lambda m: True, 5.0, since + 5)
+        ahead = (stamp_ns(msg) - client.node.get_clock().now().nanoseconds) / S
+        assert -3.3 < ahead < -2.9, ahead             # less the delivery of that message to this client
+        for name, value in (("hardware", "lag"), ("update_rate", 50), ("constraints.goal_time", 1.0)):
+            result = set_params(client, "/offset/prrr_controller", **{name: value})[0]
+            assert not result.successful and "read-only" in result.reason, (name, result)
     assert run.codes == {"controller": 0}, run.log("controller")
+
+
+def set_params(client, node: str, **values):
+    """Set parameters of ``node`` with rclpy's AsyncParameterClient; the results, one per parameter."""
+    pc = AsyncParameterClient(client.node, node)
+    assert pc.wait_for_services(timeout_sec=15.0), f"no parameter services of {node}"
+    future = pc.set_parameters([Parameter(name, value=v) for name, v in values.items()])
+    deadline = time.monotonic() + 10.0
+    while not future.done() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert future.done(), f"no answer from {node} to {values}"
+    return future.result().results
