@@ -226,10 +226,17 @@ def test_a_burst_of_garbage_is_refused_and_it_keeps_serving(mode):
 
 
 def test_clock_offset_shifts_the_stamps_and_a_delay_holds_the_receipt(domain_id, tmp_path):
-    args = ["-p", "clock_offset_ms:=5000.0", "-p", "receipt_delay_ms:=200.0", "-p", "max_waypoints:=5"]
+    args = ["-p", "clock_offset_ms:=5000.0", "-p", "receipt_delay_ms:=200.0", "-p", "max_waypoints:=5",
+            "-p", "position_noise:=1e-4", "-p", "noise_seed:=3"]
     with running_nodes({"controller": ("controller_node", args)}, domain_id=domain_id, log_dir=tmp_path,
                        namespace="offset") as run:
         client = run.client
+        # Noise on the reading only: joint_states scatter around home, the platform (true positions) stays.
+        at_rest = wait_states(client, 0, stamp_ns(client.inbox["joint_states"].messages[0]) + S // 2)
+        scatter = np.array([m.position for m in at_rest]) - HOME.joints
+        assert 0.5e-4 < scatter.std() < 2e-4 and np.abs(scatter.mean(axis=0)).max() < 1e-4
+        pose = client.inbox["pose"].messages[-1].pose.position
+        assert (pose.x, pose.y) == tuple(HOME.pose[:2])
         msg = client.inbox["joint_states"].wait_for(lambda m: True, 5.0, len(client.inbox["joint_states"].messages))
         ahead = (stamp_ns(msg) - client.node.get_clock().now().nanoseconds) / S
         assert 4.7 < ahead < 5.1, ahead               # less the delivery of that message to this client

@@ -146,3 +146,13 @@ def test_one_cycle_receives_in_order_then_reads_updates_and_writes():
     np.testing.assert_array_equal(out.command.positions, c.command.positions)
     assert 0.0 < out.command.positions[0] < 0.5                         # the bridge, one period ahead
     assert loop.cycle(T0 + 13 * MS).reading.positions[0] == out.command.positions[0]    # written, then read
+
+
+def test_activated_on_noisy_readings_the_jtc_holds_the_command_interfaces_not_the_noise():
+    """mock_components start their command interfaces at the initial state; JTC holds those on activation."""
+    cfg = HardwareConfig("ideal", position_noise=1e-3)
+    hw = Hardware(cfg, NAMES, [0.2, -0.1], T0, np.random.default_rng(5))
+    loop = ControlLoop(JointTrajectoryController(JtcParams(joints=NAMES)), hw, T0)
+    rec = loop.run(T0 + 500 * MS)
+    np.testing.assert_array_equal(rec.positions, np.tile([0.2, -0.1], (len(rec.positions), 1)))
+    assert 0.0 < np.abs(hw.last_reading.positions - [0.2, -0.1]).max() < 5e-3      # only the reading is noisy

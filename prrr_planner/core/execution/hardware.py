@@ -78,6 +78,13 @@ class JointStates:
     effort: np.ndarray
 
 
+@dataclass(frozen=True, eq=False)
+class CommandInterfaces:
+    """The hardware's position command interfaces (n,), as a controller reads them on activation."""
+
+    positions: np.ndarray
+
+
 class Hardware:
     """One hardware model: :meth:`write` commands, :meth:`read` the state interfaces at a time.
 
@@ -133,6 +140,15 @@ class Hardware:
         self.last_reading = StateReading(int(now_ns), positions, velocities)
         return self.last_reading
 
+    def command_interfaces(self) -> CommandInterfaces:
+        """The position command interfaces' values: the last command, at start the initial positions.
+
+        As mock_components initialise their command interfaces to the initial state, so that a JTC
+        activated on them holds those (``set_last_command_interface_value_as_state_on_activation``),
+        not a noisy reading.
+        """
+        return CommandInterfaces(self._target.copy())
+
     def joint_states(self) -> JointStates:
         """joint_state_broadcaster's message from the last reading (NaN velocities without the interface)."""
         r = self.last_reading
@@ -178,7 +194,7 @@ class ControlLoop:
         self.controller, self.hardware = controller, hardware
         self.period_ns = int(period_ns if period_ns is not None else controller.update_period_ns)
         self.time_ns = int(start_ns)
-        controller.activate(self.time_ns, hardware.read(self.time_ns))
+        controller.activate(self.time_ns, hardware.read(self.time_ns), hardware.command_interfaces())
 
     def cycle(self, now_ns: int, messages=()) -> Cycle:
         """One cycle at ``now_ns``: ``receive`` the (receipt time ns, message) pairs, then read -> update -> write.
