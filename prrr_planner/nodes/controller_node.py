@@ -201,7 +201,8 @@ class ControllerNode(Node):
                 self._received.append(Received(arrival_ns + self._delay_ns, msg, key))
 
     def _refuse(self, key: str, reason: str) -> None:
-        self.refused += 1
+        with self._lock:                       # counted from the decoder thread and the tick thread
+            self.refused += 1
         self.get_logger().error(reason)
         self.diagnostics.report(protocol.EXECUTION_STATUS, "error", f"trajectory refused: {reason}",
                                 {**self._values(), **protocol.refused_values(key)})
@@ -227,7 +228,8 @@ class ControllerNode(Node):
                                         "replaces the running trajectory", {
                                             **self._values(), **protocol.accepted_values(r.key, now, r.receipt_ns)})
             else:
-                self.refused += 1
+                with self._lock:
+                    self.refused += 1
                 self.diagnostics.report(protocol.EXECUTION_STATUS, "warn", "trajectory replaced before it took "
                                         "over: a later one reached the controller before the same update",
                                         {**self._values(), **protocol.refused_values(r.key)})
