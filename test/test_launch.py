@@ -110,8 +110,7 @@ def test_the_parameters_the_launch_file_sets_are_declared_by_the_planner():
     function = next(n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef) and n.name == "_overrides")
     names = {n.value for n in ast.walk(function) if isinstance(n, ast.Constant) and isinstance(n.value, str)
              and n.value.isidentifier()}       # not its docstring
-    names -= {"start_controller"}              # the launch argument it reads
-    assert names == {"variant", "map_file", "confirm_with_controller"}
+    assert names == {"variant", "map_file"}
     assert names <= set(PARAMETERS)
 
 
@@ -259,10 +258,11 @@ def test_prrr_launch_arguments_reach_the_nodes():
     files = _params_files(nodes[0], context)
     assert files[0] == Path(PARAMS) and len(files) == 2
     # The override comes after the params file, so it wins; map_file was not given, so it is not overridden.
-    # Next to a ros2_control controller (no simulated controller) the planner does not wait for its diagnostics.
+    # Next to a ros2_control controller the planner is configured as next to the simulated one (it confirms
+    # every take-over from the joint states).
     override = yaml.safe_load(files[1].read_text())
     (values,) = (v["ros__parameters"] for v in override.values())
-    assert values == {"variant": "u/m", "confirm_with_controller": False}
+    assert values == {"variant": "u/m"}
 
 
 def test_multi_robot_launch_starts_each_robot_in_its_namespace():
@@ -287,7 +287,7 @@ def test_multi_robot_launch_forwards_its_arguments():
         files = _params_files(node, context)
         assert files[0] == Path(PARAMS)
         (values,) = (v["ros__parameters"] for v in yaml.safe_load(files[1].read_text()).values())
-        assert values == {"map_file": "/tmp/some_map.npz", "confirm_with_controller": False}
+        assert values == {"map_file": "/tmp/some_map.npz"}
 
 
 @pytest.mark.parametrize("robots", ["0", "two", "-1"])

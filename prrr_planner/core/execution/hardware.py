@@ -78,6 +78,13 @@ class JointStates:
     effort: np.ndarray
 
 
+@dataclass(frozen=True, eq=False)
+class CommandInterfaces:
+    """The hardware's position command interfaces (n,), as a controller reads them on activation."""
+
+    positions: np.ndarray
+
+
 class Hardware:
     """One hardware model: :meth:`write` commands, :meth:`read` the state interfaces at a time.
 
@@ -133,6 +140,15 @@ class Hardware:
         self.last_reading = StateReading(int(now_ns), positions, velocities)
         return self.last_reading
 
+    def command_interfaces(self) -> CommandInterfaces:
+        """The position command interfaces' values: the last command, at start the initial positions.
+
+        As mock_components initialise their command interfaces to the initial state, so that a JTC
+        activated on them holds those (``set_last_command_interface_value_as_state_on_activation``),
+        not a noisy reading.
+        """
+        return CommandInterfaces(self._target.copy())
+
     def joint_states(self) -> JointStates:
         """joint_state_broadcaster's message from the last reading (NaN velocities without the interface)."""
         r = self.last_reading
@@ -158,6 +174,15 @@ class LoopRecord:
     commands: np.ndarray
 
 
+@dataclass(frozen=True, eq=False)
+class Cycle:
+    """One controller manager cycle: the messages' validations (in order), the reading and the command."""
+
+    validations: tuple
+    reading: StateReading
+    command: object
+
+
 class ControlLoop:
     """The controller manager's cycle at a fixed period: read -> controller.update -> write.
 
@@ -169,7 +194,20 @@ class ControlLoop:
         self.controller, self.hardware = controller, hardware
         self.period_ns = int(period_ns if period_ns is not None else controller.update_period_ns)
         self.time_ns = int(start_ns)
-        controller.activate(self.time_ns, hardware.read(self.time_ns))
+        controller.activate(self.time_ns, hardware.read(self.time_ns), hardware.command_interfaces())
+
+    def cycle(self, now_ns: int, messages=()) -> Cycle:
+        """One cycle at ``now_ns``: ``receive`` the (receipt time ns, message) pairs, then read -> update -> write.
+
+        Receipt times are the controller's clock when each message reached it (at or before ``now_ns``);
+        the cycle time need not be a multiple of the period (a node ticking on a real clock).
+        """
+        validations = tuple(self.controller.receive(msg, int(receipt_ns)) for receipt_ns, msg in messages)
+        self.time_ns = int(now_ns)
+        reading = self.hardware.read(self.time_ns)
+        command = self.controller.update(self.time_ns, reading)
+        self.hardware.write(command)
+        return Cycle(validations, reading, command)
 
     def run(self, end_ns: int, messages=()) -> LoopRecord:
         """Cycle from the next period up to ``end_ns``; ``messages`` are (receipt time ns, message) pairs.
@@ -180,13 +218,11 @@ class ControlLoop:
         pending = sorted(messages, key=lambda m: m[0])
         times, pos, vel, cmd = [], [], [], []
         while self.time_ns + self.period_ns <= end_ns:
-            self.time_ns += self.period_ns
-            while pending and pending[0][0] <= self.time_ns:
-                receipt_ns, msg = pending.pop(0)
-                self.controller.receive(msg, receipt_ns)
-            reading = self.hardware.read(self.time_ns)
-            command = self.controller.update(self.time_ns, reading)
-            self.hardware.write(command)
+            now = self.time_ns + self.period_ns
+            due = []
+            while pending and pending[0][0] <= now:
+                due.append(pending.pop(0))
+            command = self.cycle(now, due).command
             times.append(self.time_ns)
             pos.append(self.hardware.positions.copy())
             vel.append(self.hardware.velocities.copy())
