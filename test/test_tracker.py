@@ -217,14 +217,17 @@ def test_rest_is_told_from_positions_over_time_never_from_a_zero_velocity():
         tracker.follow(moving_mock)
 
 
-def test_deviation_is_the_distance_to_the_range_swept_over_the_lag():
+def test_deviation_is_the_distance_to_the_range_swept_from_the_lag_before_to_half_of_it_after():
     timeline = Timeline(np.zeros(6))
     traj = JointTrajectory(np.array([0.0, 1.0]), np.vstack([np.zeros(6), np.r_[1.0, np.zeros(5)]]), None)
     timeline.switch(T0, traj)
     reading = JointReading(T0 + NS // 2, np.r_[0.49, np.zeros(5)], None)   # 10 ms behind the command
     assert deviation(timeline, reading, 0) == pytest.approx(0.01)
     assert deviation(timeline, reading, 20 * MS) == 0.0
-    assert deviation(timeline, JointReading(T0 + NS // 2, np.r_[0.6, np.zeros(5)], None), 20 * MS) == pytest.approx(0.1)
+    ahead = JointReading(T0 + NS // 2, np.r_[0.51, np.zeros(5)], None)      # 10 ms ahead: a controller's cycle
+    assert deviation(timeline, ahead, 0) == pytest.approx(0.01) and deviation(timeline, ahead, 20 * MS) == 0.0
+    far = JointReading(T0 + NS // 2, np.r_[0.6, np.zeros(5)], None)
+    assert deviation(timeline, far, 20 * MS) == pytest.approx(0.09)          # beyond the window's end, 0.51
 
 
 def test_the_verdict_waits_until_the_motions_part_then_tells_them_apart():

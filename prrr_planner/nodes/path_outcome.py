@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from prrr_planner.core.execution.handover import HandOver
 from prrr_planner.core.execution.limit_check import limit_ratios
 from prrr_planner.core.kinematics.limits import JointLimits
 from prrr_planner.core.motion import Motion
@@ -51,17 +52,21 @@ def peak_shares(trajectory, limits: JointLimits, compiled: bool) -> np.ndarray:
     return limit_ratios(trajectory, limits, compiled)[:2].max(axis=1)
 
 
-def ok_figures(job: PathJob, marks: list[float], motion: Motion, start_ns: int, shares) -> dict:
-    """The figures of an ok outcome; ``marks``: handling began, state, plan, motion, published, answered.
+def ok_figures(job: PathJob, marks: list[float], motion: Motion, handover: HandOver, shares) -> dict:
+    """The figures of an ok outcome; ``marks``: handling began, state, plan, motion, published, confirmed.
 
-    ``shares``: the motion's :func:`peak_shares` (velocity, acceleration) of the limits it was timed under.
+    ``handover``: what was sent (its stamp names the trajectory message; the motion begins at its
+    take-over). ``shares``: the motion's :func:`peak_shares` (velocity, acceleration) of the limits it was
+    timed under.
     """
     traj = motion.trajectory
     return {"handling_time_ms": f"{(marks[-1] - marks[0]) * 1e3:.3f}",
             "queued_ms": f"{(marks[0] - job.received) * 1e3:.3f}",
-            # where the time went: message in -> robot state -> plan -> motion -> published -> controller's answer
+            # where the time went: message in -> robot state -> plan -> motion -> published -> confirmed executed
             "time_split_ms": " ".join(f"{(b - a) * 1e3:.2f}" for a, b in zip(marks, marks[1:])),
-            "trajectory_points_sent": len(traj.times), "trajectory_duration_s": f"{traj.duration:.3f}",
-            protocol.TRAJECTORY_STAMP: protocol.ns_key(start_ns),
+            "trajectory_points_sent": len(handover.trajectory.times),
+            "continuation_points": handover.continuation_points, "trajectory_duration_s": f"{traj.duration:.3f}",
+            protocol.TRAJECTORY_STAMP: protocol.ns_key(handover.stamp_ns),
+            protocol.TAKES_OVER_AT: protocol.ns_key(handover.takeover_ns),
             "motion_min_dexterity": f"{motion.check.min_dexterity:.4f}",
             "peak_velocity_share": f"{shares[0]:.4f}", "peak_acceleration_share": f"{shares[1]:.4f}"}

@@ -322,7 +322,7 @@ class PlannerNode(Node):
         shares = peak_shares(motion.trajectory, planner.robot.config.motion_limits if limits is None else limits,
                              planner.compiled)
         self._report(job, protocol.Outcome.OK, motion.message, plan,
-                     extra=ok_figures(job, marks, motion, handover.takeover_ns, shares))
+                     extra=ok_figures(job, marks, motion, handover, shares))
         self.pub_markers.publish(plan_markers(self.robot, plan, self.map.delta, settings.frame_id,
                                               self.get_clock().now().to_msg()))
 

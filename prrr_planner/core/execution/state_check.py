@@ -4,9 +4,10 @@ A planner plans from what it commanded (the :class:`~.timeline.Timeline` of the 
 never from a measurement alone: real joint states lag the command (a servo's time constant, the
 broadcaster's cycle), carry noise and an offset at rest, and their velocity fields may read NaN (no
 velocity state interface) or 0 (mock hardware, many drivers). So a reading agrees with the commanded
-motion if its positions lie, per joint, within ``tolerance`` of the range the command swept over the
-last ``lag_ns`` before the reading's stamp — a first-order servo with a time constant up to about half
-the lag stays inside that range while the joint moves. A robot off every commanded motion is taken to
+motion if its positions lie, per joint, within ``tolerance`` of the range the command swept from
+``lag_ns`` before the reading's stamp to half of that after it — a first-order servo with a time
+constant up to about half the lag stays inside that range while the joint moves, and a controller that
+commands one cycle ahead (joint_trajectory_controller) and ticks early reads up to a cycle ahead. A robot off every commanded motion is taken to
 be at rest only from its positions over time, never from a velocity field alone (a nonzero finite
 velocity does prove motion).
 """
@@ -19,7 +20,7 @@ import numpy as np
 
 from .timeline import Timeline
 
-LAG_SAMPLES = 5              # samples of the commanded motion over the lag window
+LAG_SAMPLES = 7              # samples of the commanded motion over the lag window
 REST_SPEED = 1e-9            # m/s, rad/s: a finite velocity above this proves the robot moves
 
 
@@ -52,7 +53,7 @@ class StateCheck:
     Attributes
     ----------
     tolerance : m, rad per joint: noise, an offset at rest, a servo's steady error.
-    lag_ns : the joint states may trail the command by up to this long, ns.
+    lag_ns : the joint states may trail the command by up to this long, and lead it by half of it, ns.
     rest_window_ns : a robot off the commanded motion is at rest if its readings over this long (at
         least three, spanning half of it) stay within ``tolerance`` of each other, ns.
     """
@@ -67,9 +68,12 @@ class StateCheck:
 
 
 def deviation(timeline: Timeline, reading: JointReading, lag_ns: int) -> float:
-    """Largest distance (m, rad) of ``reading``'s positions to the range its timeline swept in the lag window."""
-    times = reading.stamp_ns - np.linspace(0, lag_ns, LAG_SAMPLES).astype(np.int64) if lag_ns else [reading.stamp_ns]
-    commanded = np.array([timeline.sample(int(t)).positions for t in times])
+    """Largest distance (m, rad) of ``reading``'s positions to the range its timeline swept in the lag window.
+
+    The window runs from ``lag_ns`` before the reading's stamp to ``lag_ns / 2`` after it.
+    """
+    times = reading.stamp_ns + np.linspace(-lag_ns, lag_ns // 2, LAG_SAMPLES).astype(np.int64)
+    commanded = np.array([s.positions for s in timeline.sample_many(times)])
     low, high = commanded.min(axis=0), commanded.max(axis=0)
     return float(np.max(np.maximum(low - reading.positions, reading.positions - high).clip(min=0.0)))
 
