@@ -328,3 +328,23 @@ def test_each_update_says_what_it_took_over_and_whether_it_passed_the_last_point
     c.receive(second, t + 2 * MS)
     c.update(t + 10 * MS, state)
     assert c.taken_over is second                                       # replaced before any update took it
+
+
+def test_a_message_prepared_beforehand_runs_as_if_reordered_in_the_update():
+    """The node reorders off the control cycle (prepare); the trajectory and JTC's remap buffer are the same."""
+    reordered = msg([TrajectoryPoint(S, [3.0, 2.0, 1.0], [0.3, 0.2, 0.1]), TrajectoryPoint(2 * S, [6.0, 5.0, 4.0])],
+                    names=tuple(reversed(NAMES)))
+    duplicates = msg([TrajectoryPoint(3 * S, [9.0, 8.0, 7.0])], names=("joint1", "joint1", "joint3"))
+    runs = []
+    for prepare in (False, True):
+        c, state = activated(params())
+        c.receive(reordered, T0, c.prepare(reordered) if prepare else None)
+        c.update(T0 + 10 * MS, state)
+        first = [p.positions.copy() for p in c.trajectory.points] + [c.trajectory.points[0].velocities.copy()]
+        c.receive(duplicates, T0 + 20 * MS)
+        c.update(T0 + 30 * MS, state)
+        runs.append(first + [c.trajectory.points[0].positions.copy()])
+    for a, b in zip(*runs):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(runs[1][0], [1.0, 2.0, 3.0])
+    assert activated(params())[0].prepare(duplicates) is None          # left to the update, as JTC does

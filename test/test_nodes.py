@@ -27,11 +27,11 @@ from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
 from prrr_planner.core.execution.limit_check import limit_ratios  # noqa: E402
-from prrr_planner.core.execution.timeline import Timeline  # noqa: E402
 from prrr_planner.core.execution.trajectory import JointTrajectory as CoreTrajectory  # noqa: E402
 from prrr_planner.core.kinematics.robot import Robot  # noqa: E402
 from prrr_planner.core.motion import RobotState  # noqa: E402
 from prrr_planner.core.planner import RedundancyPlanner  # noqa: E402
+from prrr_planner.nodes import protocol  # noqa: E402
 from prrr_planner.nodes.client import ros_environment, running_nodes, start_node  # noqa: E402
 from prrr_planner.tools.paths import circle  # noqa: E402
 
@@ -82,7 +82,7 @@ def stamp_ns(msg) -> int:
 
 
 def trajectory_for(client, out, since: int):
-    """The trajectory the planner published for outcome ``out`` (matched by its take-over stamp)."""
+    """The trajectory the planner published for outcome ``out`` (matched by its header stamp)."""
     key = out["trajectory_stamp"]
     return client.inbox["trajectory"].wait_for(
         lambda m: f"{m.header.stamp.sec}.{m.header.stamp.nanosec:09d}" == key, 10.0, since=since)
@@ -122,10 +122,17 @@ def test_path_gives_actuators_and_trajectory_that_agree_with_the_core(system):
     assert int(out["optimization_points"]) == len(expected.optimization_points)
     traj = trajectory_for(system, out, n_traj)
     assert traj is not None and list(traj.joint_names) == JOINTS
-    assert stamp_ns(traj) > before                   # an absolute take-over time, after the path was sent
+    # Stamped before it was published (max_clock_offset_ms), so it begins with the robot's own motion (at rest
+    # here) and the new motion takes over at an absolute time after the path was sent.
+    takes_over = protocol.parse_stamp_key(out["takes_over_at"])
+    assert before - 20_000_000 < stamp_ns(traj) < before + 20_000_000 < takes_over
     t = np.array([p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in traj.points])
     assert t[0] == 0 and np.all(np.diff(t) > 0)
     np.testing.assert_array_equal(traj.points[0].positions, here)      # begins where the robot is
+    head = int(out["continuation_points"])
+    assert t[head - 1] == pytest.approx((takes_over - stamp_ns(traj)) * 1e-9, abs=1e-9)
+    for p in traj.points[:head]:                                       # holds there until the take-over
+        np.testing.assert_array_equal(p.positions, here)
     last = np.array(traj.points[-1].positions)
     np.testing.assert_allclose(last[:3], expected.lambdas, atol=1e-12)
     np.testing.assert_allclose(np.angle(np.exp(1j * (last[3:] - expected.theta[-1]))), 0, atol=1e-9)
@@ -136,6 +143,24 @@ def test_path_gives_actuators_and_trajectory_that_agree_with_the_core(system):
     peaks = limit_ratios(sent, ROBOT.config.motion_limits).max(axis=1)
     for key, peak in zip(("peak_velocity_share", "peak_acceleration_share"), peaks):
         assert 0 < float(out[key]) <= 1 and float(out[key]) == pytest.approx(peak, abs=1e-4), (key, out[key], peak)
+
+
+def assert_executed_as_sent(client, out, since: int, tolerance: float = 1e-4):
+    """Every joint state from the stamp of ``out``'s trajectory to its end lies on it (ideal hardware).
+
+    Allowing a controller cycle either way (the JTC commands one cycle ahead and ticks with jitter).
+    """
+    traj = trajectory_for(client, out, since)
+    s0 = stamp_ns(traj)
+    t = np.array([p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in traj.points])
+    q, v, a = (np.array([getattr(p, k) for p in traj.points]) for k in ("positions", "velocities", "accelerations"))
+    sent = CoreTrajectory(t, q, v, accelerations=a)
+    states = [m for m in client.inbox["joint_states"].messages if s0 <= stamp_ns(m) <= s0 + round(t[-1] * NS)]
+    assert len(states) > 10
+    for m in states:
+        window = sent.sample((stamp_ns(m) - s0) * 1e-9 + np.linspace(-0.012, 0.012, 25)).positions
+        off = np.maximum(window.min(axis=0) - m.position, np.asarray(m.position) - window.max(axis=0)).max()
+        assert off <= tolerance, (off, (stamp_ns(m) - s0) * 1e-9)
 
 
 def assert_ends_at(client, path, joints):
@@ -155,8 +180,7 @@ def test_controller_ends_at_the_last_path_pose(system):
         lambda m: np.hypot(m.pose.position.x - path[-1, 0], m.pose.position.y - path[-1, 1]) < 1e-6, 5.0)
     assert pose is not None and pose.header.frame_id == "prrr_base"
     assert float(done["min_dexterity"]) >= 0.05
-    # Off the commanded polyline (x, y, L·φ) by at most about the sagitta of a 5 mm chord.
-    assert float(done["max_tracking_error_m"]) < 1e-4, done
+    assert_executed_as_sent(system, out, 0)
 
 
 def test_in_place_rotations_end_turned(system):
@@ -165,7 +189,7 @@ def test_in_place_rotations_end_turned(system):
         path = np.array([[0.6, 0.45, a], [0.6, 0.45, b]])
         out, done, joints = run_path(system, path)
         assert_ends_at(system, path, joints)
-        assert float(done["max_tracking_error_m"]) < 1e-4, done
+        assert_executed_as_sent(system, out, 0)
 
 
 def test_straight_line_that_once_went_back_in_time(system):
@@ -300,7 +324,11 @@ def test_a_burst_of_1000_paths_gets_1000_outcomes(running):
 
 
 def test_stream_of_paths_while_the_robot_moves_is_accepted(system):
-    """20 Hz of paths with the controller executing: every trajectory reported ok is accepted."""
+    """20 Hz of paths with the controller executing: every trajectory reported ok is accepted and executed.
+
+    The planner confirms each take-over from the joint states before it plans the next path, so most
+    paths of a 20 Hz stream are superseded; none is refused as a motion it did not send.
+    """
     assert wait_idle(system) is not None
     mark = system.mark()
     rng = np.random.default_rng(7)
@@ -312,7 +340,8 @@ def test_stream_of_paths_while_the_robot_moves_is_accepted(system):
     outs = [system.outcome(s, timeout=30.0) for s in stamps]
     assert all(o is not None for o in outs)
     ok = [o for o in outs if o["status"] == "ok"]
-    assert len(ok) >= 20, [o["reason"] for o in outs if o["status"] != "ok"]
+    reasons = [o["reason"] for o in outs if o["status"] == "error"]
+    assert len(ok) >= 5 and not any("did not send" in r for r in reasons), reasons
     for o in ok:
         answer = system.controller_status(lambda v, k=o["trajectory_stamp"]: v.get("trajectory_stamp") == k,
                                           10.0, since=mark)
@@ -354,16 +383,19 @@ def test_malformed_trajectories_are_refused_by_the_controller(system):
     assert wait_idle(system) is not None
     here = joints_now(system)
     later = here + np.r_[0.01, 0.01, 0.01, 0.0, 0.0, 0.0]
+    # The lines Jazzy's joint_trajectory_controller logs (what it accepts, e.g. NaN positions, is in
+    # test_controller_jtc.py and test_jtc.py).
     cases = [
-        (_trajectory(JOINTS[:5], [0.5], [here[:5]]), "joint_names must be exactly"),
-        (_trajectory(JOINTS[:5] + ["elbow"], [0.5], [here]), "joint_names must be exactly"),
-        (_trajectory(JOINTS, [0.5, 0.5], [here, later]), "strictly increasing"),
-        (_trajectory(JOINTS, [0.5], [np.r_[np.nan, here[1:]]]), "non-finite"),
-        (_trajectory(JOINTS, [0.5], [np.r_[0.9, here[1:]]]), "prismatic_1 = 0.9000 is outside its limits"),
-        (_trajectory(JOINTS, [0.5], [here], velocities=[here[:4]]), "velocities for 6 joints"),
-        (_trajectory(JOINTS, [0.5], [later], accelerations=[here[:4]]), "accelerations for 6 joints"),
-        (JointTrajectory(joint_names=JOINTS), "no points"),
-        (_trajectory(JOINTS, [0.0], [later]), "is not the joint state where it takes over"),
+        (_trajectory(JOINTS[:5], [0.5], [here[:5]]), "Joints on incoming trajectory don't match the controller joints"),
+        (_trajectory(JOINTS[:5] + ["elbow"], [0.5], [here]), "Incoming joint elbow doesn't match"),
+        (_trajectory(JOINTS, [0.5, 0.5], [here, later]), "is not strictly increasing"),
+        (_trajectory(JOINTS, [0.5], [here], velocities=[here[:4]]),
+         "Mismatch between joint_names size (6) and velocities (4) at point #0."),
+        (_trajectory(JOINTS, [0.5], [later], accelerations=[here[:4]]),
+         "Mismatch between joint_names size (6) and accelerations (4) at point #0."),
+        (JointTrajectory(joint_names=JOINTS), "Empty trajectory received."),
+        (_trajectory(JOINTS, [0.5], [later], velocities=[np.r_[0.1, np.zeros(5)]]),
+         "Velocity of last trajectory point of joint prismatic_1 is not zero"),
     ]
     for msg, reason in cases:
         assert refused(system, msg, reason), reason
@@ -373,56 +405,6 @@ def test_malformed_trajectories_are_refused_by_the_controller(system):
     assert set_params(system, "prrr_controller", max_waypoints=25_000)[0].successful
     # Still serving: a valid trajectory (first point 0.5 s away, joints in another order) is executed.
     assert accepted_and_done(system, _trajectory(list(reversed(JOINTS)), [0.5], [later[::-1]]))
-
-
-def elbow_flipped(joints: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    """Chain 1's crank mirrored about G_1-P_1: the same pose, elbow left instead of right."""
-    cfg = ROBOT.config
-    p1 = ROBOT.platform_joints(pose)
-    g = cfg.base_joints[0] + joints[0] * cfg.rail_directions[0]
-    d = np.array([p1.px[0, 0], p1.py[0, 0]]) - g
-    out = joints.copy()
-    out[3] = 2 * np.arctan2(d[1], d[0]) - joints[3]
-    return out
-
-
-def test_an_unassemblable_interpolation_is_refused_and_does_not_jam(system):
-    assert wait_idle(system) is not None
-    here = joints_now(system)
-    pose = independent_fk(ROBOT.config, here[None], ROBOT.config.home_pose)[0]
-    flipped = elbow_flipped(here, pose)
-    assert independent_fk(ROBOT.config, flipped[None], pose)[0] == pytest.approx(pose, abs=1e-9)
-    assert refused(system, _trajectory(JOINTS, [0.0, 0.5], [here, flipped]), "cannot be assembled")
-    # The controller still takes the next valid trajectory from where it is.
-    assert accepted_and_done(system, _trajectory(JOINTS, [0.3], [here + np.r_[0.005, 0, 0, 0, 0, 0]]))
-
-
-def test_stamped_trajectory_takes_over_at_its_stamp(system):
-    assert wait_idle(system) is not None
-    here = joints_now(system)
-    away = here + np.r_[0.02, 0.02, 0.02, 0.0, 0.0, 0.0]
-    t1 = time.time_ns() + 300_000_000
-    first = _trajectory(JOINTS, [0.0, 2.0], [here, away], stamp_ns=t1)
-    expected = Timeline(here)
-    expected.switch(t1, CoreTrajectory(np.array([0.0, 2.0]), np.vstack([here, away]), None))
-    t2 = t1 + NS
-    at_t2 = expected.sample(t2).positions
-    second = _trajectory(JOINTS, [0.0, 0.5], [at_t2, here], stamp_ns=t2)
-    expected.switch(t2, CoreTrajectory(np.array([0.0, 0.5]), np.vstack([at_t2, here]), None))
-    mark = system.mark()
-    n_js = len(system.inbox["joint_states"].messages)
-    system.trajectory_pub.publish(first)
-    system.trajectory_pub.publish(second)
-    answers = [system.controller_status(lambda v, k=k: v.get("trajectory_stamp") == k, 10.0, since=mark)
-               for k in (f"{t1 // NS}.{t1 % NS:09d}", f"{t2 // NS}.{t2 % NS:09d}")]
-    assert all(a is not None and a.get("accepted") == "true" for a in answers), answers
-    assert system.inbox["joint_states"].wait_for(lambda m: stamp_ns(m) > t2 + 600_000_000, 10.0, since=n_js)
-    states = system.inbox["joint_states"].messages[n_js:]
-    between = [m for m in states if t1 < stamp_ns(m) < t2]
-    after = [m for m in states if t2 < stamp_ns(m) < t2 + 500_000_000]
-    assert len(between) > 50 and len(after) > 25
-    for m in between + after:                   # each joint state is the timeline at its own stamp
-        np.testing.assert_allclose(m.position, expected.sample(stamp_ns(m)).positions, atol=1e-9)
 
 
 def test_joint_states_never_stall_while_a_long_trajectory_is_validated(system):

@@ -84,11 +84,16 @@ TOPICS = [("in", "~/joint_trajectory", "trajectory_msgs/JointTrajectory"),
 
 @dataclass(frozen=True, eq=False)
 class Received:
-    """A decoded trajectory waiting for the controller: when it reaches it (controller clock, ns), its stamp key."""
+    """A decoded trajectory waiting for the controller.
+
+    When it reaches it (controller clock, ns), its stamp key, and its points in the controller's joint
+    order (``JointTrajectoryController.prepare``, or None).
+    """
 
     receipt_ns: int
     msg: object
     key: str
+    prepared: object = None
 
 
 class ControllerNode(Node):
@@ -197,8 +202,9 @@ class ControllerNode(Node):
             except Exception as exc:            # never let one message take the controller down
                 self._refuse(key, f"internal error {type(exc).__name__}: {exc}")
                 continue
+            prepared = self.jtc.prepare(msg)            # reordered here, not in the control cycle
             with self._lock:
-                self._received.append(Received(arrival_ns + self._delay_ns, msg, key))
+                self._received.append(Received(arrival_ns + self._delay_ns, msg, key, prepared))
 
     def _refuse(self, key: str, reason: str) -> None:
         with self._lock:                       # counted from the decoder thread and the tick thread
@@ -258,7 +264,7 @@ class ControllerNode(Node):
     def _tick(self) -> None:
         now = self._now_ns()
         due = self._due(now)
-        cycle = self.loop.cycle(now, [(r.receipt_ns, r.msg) for r in due])
+        cycle = self.loop.cycle(now, [(r.receipt_ns, r.msg, r.prepared) for r in due])
         refusals = sum(not v.ok for v in cycle.validations)
         update_lines = self.jtc.log[refusals:]          # receive logged the refusals first, update the rest
         self.jtc.log.clear()

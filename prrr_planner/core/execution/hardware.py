@@ -197,12 +197,12 @@ class ControlLoop:
         controller.activate(self.time_ns, hardware.read(self.time_ns), hardware.command_interfaces())
 
     def cycle(self, now_ns: int, messages=()) -> Cycle:
-        """One cycle at ``now_ns``: ``receive`` the (receipt time ns, message) pairs, then read -> update -> write.
+        """One cycle at ``now_ns``: ``receive`` (receipt time ns, message[, prepared]) each, then read, update, write.
 
         Receipt times are the controller's clock when each message reached it (at or before ``now_ns``);
         the cycle time need not be a multiple of the period (a node ticking on a real clock).
         """
-        validations = tuple(self.controller.receive(msg, int(receipt_ns)) for receipt_ns, msg in messages)
+        validations = tuple(self.controller.receive(item[1], int(item[0]), *item[2:]) for item in messages)
         self.time_ns = int(now_ns)
         reading = self.hardware.read(self.time_ns)
         command = self.controller.update(self.time_ns, reading)

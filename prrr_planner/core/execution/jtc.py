@@ -219,6 +219,7 @@ class JointTrajectoryController:
         self.goal_time_tolerance = c.goal_time
         self.log: list[LogLine] = []
         self._remap_buffer = np.zeros(self.dof)    # sort_to_local_joint_order's static output vector
+        self._prepared = None                       # (message, reordered, buffer) of the latest received
 
     # -- lifecycle and topic ---------------------------------------------------------------------------------
 
@@ -253,11 +254,15 @@ class JointTrajectoryController:
                 self.log.append(LogLine(now_ns, "WARN", "Command timeout must be higher than goal_time tolerance "
                                         f"({self.params.cmd_timeout:f} vs. {self.goal_time_tolerance:f})"))
 
-    def receive(self, msg: JointTrajectory, now_ns: int) -> Validation:
-        """``topic_callback``: validate against ``now_ns``; a valid message replaces at the next update."""
+    def receive(self, msg: JointTrajectory, now_ns: int, prepared=None) -> Validation:
+        """``topic_callback``: validate against ``now_ns``; a valid message replaces at the next update.
+
+        ``prepared``: :meth:`prepare` of ``msg``, if the caller computed it.
+        """
         result = validate(msg, self.params, now_ns)
         if result.ok:
             self._latest = msg
+            self._prepared = prepared if prepared is not None and prepared[0] is msg else None
             self.holding = False
         else:
             self.log.append(LogLine(now_ns, "ERROR", result.reason))
@@ -272,7 +277,13 @@ class JointTrajectoryController:
         self.taken_over = None
         if self._latest is not self._source:
             self._source = self.taken_over = self._latest
-            local = self._sort_to_local_joint_order(self._fill_partial_goal(self._latest))
+            prepared = self._prepared
+            if prepared is not None and prepared[0] is self._latest:
+                local, buffer = prepared[1], prepared[2]       # reordered beforehand, off the control cycle
+                if buffer is not None:
+                    self._remap_buffer[:] = buffer
+            else:
+                local = self._sort_to_local_joint_order(self._fill_partial_goal(self._latest))
             self.trajectory = Trajectory(local.points, local.stamp_ns)
         self.state_current = self._read(state)
         traj, method = self.trajectory, self.params.interpolation_method
@@ -388,6 +399,28 @@ class JointTrajectoryController:
             return p.replace(**grow)
 
         return JointTrajectory(msg.joint_names + tuple(missing), msg.stamp_ns, tuple(extend(p) for p in msg.points))
+
+    def prepare(self, msg: JointTrajectory):
+        """(msg, its points in the controller's joint order, the remap buffer after it), or None; pure.
+
+        JTC reorders a message inside the update that takes it over; for a message naming every joint
+        once the result depends on the message alone, so a caller may compute it beforehand, on another
+        thread, and pass it to :meth:`receive` (a long trajectory then never stalls a cycle). The buffer
+        is what JTC's static remap vector holds after it: the last point's last non-empty field. Partial
+        goals and duplicate names give None: they are reordered in the update, as JTC does.
+        """
+        if len(msg.joint_names) != self.dof or set(msg.joint_names) != set(self.params.joints):
+            return None
+        order = [msg.joint_names.index(j) for j in self.params.joints]
+        fields = ("positions", "velocities", "accelerations", "effort")
+
+        def reorder(values: np.ndarray) -> np.ndarray:
+            return values[order] if values.size == self.dof else values
+
+        points = tuple(p.replace(**{f: reorder(getattr(p, f)) for f in fields}) for p in msg.points)
+        last = [getattr(points[-1], f) for f in fields if getattr(points[-1], f).size == self.dof]
+        buffer = last[-1].copy() if last else None
+        return msg, JointTrajectory(self.params.joints, msg.stamp_ns, points), buffer
 
     def _sort_to_local_joint_order(self, msg: JointTrajectory) -> JointTrajectory:
         """Reorder every field to the controller's joints through JTC's one static buffer.

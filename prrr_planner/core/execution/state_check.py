@@ -7,9 +7,9 @@ velocity state interface) or 0 (mock hardware, many drivers). So a reading agree
 motion if its positions lie, per joint, within ``tolerance`` of the range the command swept from
 ``lag_ns`` before the reading's stamp to half of that after it — a first-order servo with a time
 constant up to about half the lag stays inside that range while the joint moves, and a controller that
-commands one cycle ahead (joint_trajectory_controller) and ticks early reads up to a cycle ahead. A robot off every commanded motion is taken to
-be at rest only from its positions over time, never from a velocity field alone (a nonzero finite
-velocity does prove motion).
+commands one cycle ahead (joint_trajectory_controller) and ticks early reads up to a cycle ahead. A
+robot off every commanded motion is taken to be at rest only from its positions over time, never from a
+velocity field alone (a nonzero finite velocity does prove motion).
 """
 
 from __future__ import annotations
