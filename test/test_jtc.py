@@ -348,3 +348,4 @@ def test_a_message_prepared_beforehand_runs_as_if_reordered_in_the_update():
         np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(runs[1][0], [1.0, 2.0, 3.0])
     assert activated(params())[0].prepare(duplicates) is None          # left to the update, as JTC does
+    assert activated(params())[0].prepare(msg([])) is None             # JTC refuses it in receive

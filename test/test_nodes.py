@@ -389,7 +389,7 @@ def test_malformed_trajectories_are_refused_by_the_controller(system):
         (_trajectory(JOINTS[:5], [0.5], [here[:5]]), "Joints on incoming trajectory don't match the controller joints"),
         (_trajectory(JOINTS[:5] + ["elbow"], [0.5], [here]), "Incoming joint elbow doesn't match"),
         (_trajectory(JOINTS, [0.5, 0.5], [here, later]), "is not strictly increasing"),
-        (_trajectory(JOINTS, [0.5], [here], velocities=[here[:4]]),
+        (_trajectory(JOINTS, [0.5], [here], velocities=[np.zeros(4)]),
          "Mismatch between joint_names size (6) and velocities (4) at point #0."),
         (_trajectory(JOINTS, [0.5], [later], accelerations=[here[:4]]),
          "Mismatch between joint_names size (6) and accelerations (4) at point #0."),

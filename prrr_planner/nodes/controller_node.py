@@ -196,13 +196,13 @@ class ControllerNode(Node):
             key = stamp_key_of(data)
             try:
                 msg = decode_jtc_message(data, self.get_parameter("max_waypoints").value)
+                prepared = self.jtc.prepare(msg)        # reordered here, not in the control cycle
             except MessageError as exc:
                 self._refuse(key, str(exc))
                 continue
             except Exception as exc:            # never let one message take the controller down
                 self._refuse(key, f"internal error {type(exc).__name__}: {exc}")
                 continue
-            prepared = self.jtc.prepare(msg)            # reordered here, not in the control cycle
             with self._lock:
                 self._received.append(Received(arrival_ns + self._delay_ns, msg, key, prepared))
 

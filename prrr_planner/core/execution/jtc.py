@@ -409,7 +409,8 @@ class JointTrajectoryController:
         is what JTC's static remap vector holds after it: the last point's last non-empty field. Partial
         goals and duplicate names give None: they are reordered in the update, as JTC does.
         """
-        if len(msg.joint_names) != self.dof or set(msg.joint_names) != set(self.params.joints):
+        if (not msg.points or len(msg.joint_names) != self.dof
+                or set(msg.joint_names) != set(self.params.joints)):
             return None
         order = [msg.joint_names.index(j) for j in self.params.joints]
         fields = ("positions", "velocities", "accelerations", "effort")
