@@ -154,3 +154,15 @@ def test_a_path_taken_over_is_watched_until_done_or_deviated():
     watch.confirm(sent, handover, 1.0, lambda: False)
     watch.look(JointReading(handover.takeover_ns + 300 * MS, traj.sample(0.3).positions[0] + 0.01, None))
     assert found[-1][1] is Execution.DEVIATED
+
+
+def test_readings_within_a_window_before_the_newest_are_the_only_ones_decoded():
+    clock = FakeClock(T0)
+    inbox = JointStateInbox(NAMES, clock)
+    for k in range(10):
+        inbox.put(state_bytes(T0 + k * 50 * MS, HOME), received_ns=T0 + k * 50 * MS)
+    clock.ns = T0 + 460 * MS
+    got = inbox.readings(1.0, 0.1)
+    assert [r.stamp_ns for r in got] == [T0 + k * 50 * MS for k in (7, 8, 9)]
+    assert inbox.readings(0.3)[0].stamp_ns == T0 + 200 * MS                 # max_age alone
+    assert inbox.foreign == 0 and sum(e.decoded for e in inbox._entries) == 6

@@ -108,15 +108,19 @@ class JointStateInbox:
             vel = None                           # no velocity state interface: NaN, as joint_state_broadcaster
         return JointReading(msg.stamp_ns, pos, vel)
 
-    def readings(self, max_age: float) -> list[JointReading]:
+    def readings(self, max_age: float, window: float | None = None) -> list[JointReading]:
         """This robot's joint states received in the last ``max_age`` s, oldest first (empty if none).
 
-        Waits up to ``max_age`` s for a fresh one.
+        Waits up to ``max_age`` s for a fresh one. ``window``: only those received within this many s
+        before the newest (only they are decoded).
         """
         self._wait(lambda: self._fresh(max_age), max_age)
         with self.cond:
             now = self._clock()
-            entries = [e for e in self._entries if now - e.received_ns <= max_age * 1e9]
+            newest = self._entries[-1].received_ns if self._entries else now
+            span = max_age if window is None else min(max_age, window)
+            entries = [e for e in self._entries
+                       if now - e.received_ns <= max_age * 1e9 and newest - e.received_ns <= span * 1e9]
         return [r for r in map(self._decode, entries) if r is not None]
 
     def _fresh(self, max_age: float) -> bool:

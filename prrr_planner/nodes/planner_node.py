@@ -233,7 +233,8 @@ class PlannerNode(Node):
             None in the last ``max_state_age_s``, or their stamps off the planner's clock by more than
             ``max_clock_offset_ms``.
         """
-        readings = self.inbox.readings(settings.max_state_age)
+        # The newest and, for telling rest, the rest window's worth (1.5 times, for the spacing of the stamps).
+        readings = self.inbox.readings(settings.max_state_age, 1.5e-9 * self.tracker.check.rest_window_ns)
         if not readings:
             raise StateUnknown(f"no joint states on {self.sub_joints.topic_name} in the last "
                                f"{settings.max_state_age:g} s (max_state_age_s); is the controller running?")

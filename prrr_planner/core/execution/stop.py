@@ -95,18 +95,19 @@ def _along(trajectory, t0: float, D: float) -> tuple[np.ndarray, ...]:
     return times, q, v, a
 
 
-def _along_ratio(trajectory, t0, D, limits: JointLimits) -> float:
-    return float(peak_ratios(*_along(trajectory, t0, D), limits, compiled=False).max())
+def _along_ratio(trajectory, t0, D, limits: JointLimits, compiled: bool | None) -> float:
+    return float(peak_ratios(*_along(trajectory, t0, D), limits, compiled=compiled).max())
 
 
-def stop_along(robot: Robot, start, limits: JointLimits) -> Stop | None:
+def stop_along(robot: Robot, start, limits: JointLimits, compiled: bool | None = False) -> Stop | None:
     """Stop on the running motion's own path (time-scaled), or None if no D up to 8 s keeps the limits.
 
     The velocity never exceeds the running motion's (τ' <= 1), so a robot moving at its limits can stop.
+    ``compiled``: the peaks by the compiled twin (bitwise the numpy ones, see ``limit_check``).
     """
     traj, t0 = start.running, float(start.running_t)
     D = max(2.0 * float(np.max(np.abs(start.velocities) / limits.max_acceleration)), 0.02)
-    while _along_ratio(traj, t0, D, limits) > 1.0:
+    while _along_ratio(traj, t0, D, limits, compiled) > 1.0:
         D *= 1.5
         if D > 8.0:
             return None
@@ -121,13 +122,13 @@ def stop_along(robot: Robot, start, limits: JointLimits) -> Stop | None:
     return Stop(times, q, v, a, poses, True, f"stop along the running motion in {D * 1e3:.0f} ms")
 
 
-def smooth_stop(robot: Robot, start, limits: JointLimits) -> Stop:
+def smooth_stop(robot: Robot, start, limits: JointLimits, compiled: bool | None = False) -> Stop:
     """Bring ``start`` (a moving :class:`~prrr_planner.core.motion.RobotState`) to rest within ``limits``.
 
     Along the running motion when ``start.running`` is known (:func:`stop_along`), else by one quintic.
     """
     if getattr(start, "running", None) is not None and getattr(start.running, "accelerations", None) is not None:
-        along = stop_along(robot, start, limits)
+        along = stop_along(robot, start, limits, compiled)
         if along is not None:
             return along
     q0 = np.asarray(start.joints, dtype=np.float64)

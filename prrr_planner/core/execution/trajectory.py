@@ -280,7 +280,7 @@ def build_trajectory(robot: Robot, plan, start, settings: MotionSettings, *, lim
     stop = None
     rest_pose, rest_joints = np.asarray(start.pose, float), np.asarray(start.joints, float)
     if np.any(start.velocities != 0) or np.any(getattr(start, "accelerations", 0) != 0):
-        stop = smooth_stop(robot, start, limits)
+        stop = smooth_stop(robot, start, limits, compiled)
         if not stop.success:
             return TrajectoryResult(None, stop.message)
         rest_pose, rest_joints = stop.poses[-1], stop.positions[-1]
