@@ -152,7 +152,8 @@ def test_ideal_execution_is_executed_as_planned(robot, geometry):
     result = check_ok_path(traj, states, geometry, P1)
     assert result.executed, result.reason
     settled = STAMP + round((DURATION + 0.3) * 1e9)     # checked until its end + settle
-    assert result.checked == int((stamps <= settled).sum()) and result.ran_to_end
+    lag = Tolerances().lag_ns                           # ... from its stamp + the lag on
+    assert result.checked == int(((stamps >= STAMP + lag) & (stamps <= settled)).sum()) and result.ran_to_end
     assert result.max_deviation < 1e-6 and result.final_pose_error < 1e-9 and result.planned_pose_error < 1e-9
 
 
@@ -195,7 +196,7 @@ def test_joint_states_in_another_order_and_window_limits(robot, geometry):
     wrong_after[stamps >= taken] += 0.01
     result = check_ok_path(traj, JointStates(NAMES, stamps, wrong_after), geometry, P1, until_ns=taken)
     assert result.executed and not result.ran_to_end and result.final_pose_error is None
-    assert result.checked == int((stamps < taken).sum())
+    assert result.checked == int(((stamps >= STAMP + Tolerances().lag_ns) & (stamps < taken)).sum())
     assert not check_ok_path(traj, JointStates(NAMES, stamps[:0], q[:0]), geometry, P1).executed
 
 
@@ -208,7 +209,9 @@ def test_an_error_path_that_moved_the_robot_is_flagged(robot, geometry):
     assert moved.moved and moved.moved_ns > STAMP and moved.deviation_from_expected > Tolerances().tolerance
     held = JointStates(NAMES, stamps, np.broadcast_to(rest.positions, moving.positions.shape))
     still = check_error_path(traj, held, rest)
-    assert not still.moved and still.checked == int((stamps <= traj.end_ns + Tolerances().settle_ns).sum())
+    tol = Tolerances()
+    window = (stamps >= STAMP + tol.lag_ns) & (stamps <= traj.end_ns + tol.settle_ns)
+    assert not still.moved and still.checked == int(window.sum())
     # Joint states that follow neither do not count as the error path's motion.
     assert not check_error_path(traj, JointStates(NAMES, stamps, moving.positions + 0.01), rest).moved
 

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from prrr_planner.tools.soak import cli
+from prrr_planner.tools.soak.faults import controller_parameters, stall_times
 from prrr_planner.tools.soak.processes import ProcessProbe, load_average
 from prrr_planner.tools.soak.report import report_lines
 from prrr_planner.tools.soak.run import code_fingerprint, random_path
@@ -138,3 +139,84 @@ def test_cli_refuses_a_run_of_nothing(argv):
     with pytest.raises(SystemExit) as exc:
         cli.main(argv)
     assert exc.value.code == 2
+
+
+# -- the execution check of a recorded run ---------------------------------------------------------
+def _cubic(q0, q1, t0, t1, t):
+    """Rest-to-rest cubic from q0 at t0 to q1 at t1 (what a two-point trajectory with zero velocities runs)."""
+    s = np.clip((t - t0) / (t1 - t0), 0.0, 1.0)[:, None]
+    return q0 + (q1 - q0) * (3 * s**2 - 2 * s**3)
+
+
+def _executed_recording(robot):
+    """Four paths: A ok and followed, B error and not followed, C ok and followed 0.01 rad off, D error and followed."""
+    pytest.importorskip("rclpy.serialization", reason="ROS 2 Jazzy (rclpy) is not installed")
+    from prrr_planner.nodes.cdr import encode_joint_state, encode_joint_trajectory
+    cfg = robot.config
+    names = cfg.joint_names
+    lam = (cfg.stroke_min + cfg.stroke_max) / 2
+    poses = np.array([[0.60, 0.45, 0.0], [0.63, 0.46, 0.02], [0.58, 0.48, -0.03]])
+    theta, ok = robot.inverse_kinematics(poses, lam)
+    assert ok.all()
+    q = np.column_stack([np.broadcast_to(lam, (3, 3)), theta])
+    plan = {"A": (10.0, 0, 1, "ok"), "B": (11.5, 1, 2, "error"), "C": (13.0, 1, 2, "ok"), "D": (15.0, 2, 0, "error")}
+    trajectories, outcomes, executions, last_poses, sent = [], {}, {}, {}, {}
+    for seq, (key, (t0, a, b, status)) in enumerate(plan.items(), start=1):
+        sec, nsec = int(t0), round((t0 % 1) * 1e9)
+        stamp = f"{sec}.{nsec:09d}"
+        data = encode_joint_trajectory(names, [0.0, 1.0], q[[a, b]], np.zeros((2, 6)), "prrr_base", (sec, nsec))
+        trajectories.append((t0, data))
+        values = {"path_seq": str(seq), "status": status}
+        if status == "ok":
+            values["trajectory_stamp"] = stamp               # its take-over: at its stamp (no continuation)
+        outcomes[key] = [(t0 + 0.2, values)]
+        executions[str(seq)] = [{"path_seq": str(seq), "trajectory_stamp": stamp, "execution": "taken_over"}]
+        last_poses[key] = poses[b]
+        sent[key] = ("line", 10, t0 - 0.1)
+    t_ns = np.arange(9_500_000_000, 16_500_000_000, 10_000_000)
+    t = t_ns * 1e-9
+    js = np.where((t < 13.0)[:, None], _cubic(q[0], q[1], 10.0, 11.0, t), _cubic(q[1], q[2], 13.0, 14.0, t))
+    js[t >= 13.5, 3] += 0.01                                  # C: off its motion, and off its last pose
+    js[t >= 15.0] = _cubic(q[2], q[0], 15.0, 16.0, t[t >= 15.0])    # D: followed after all
+    states = [encode_joint_state(names, p, np.zeros(6), "prrr_base", divmod(int(s), 1_000_000_000))
+              for s, p in zip(t_ns, js)]
+    return _recording(sent={"w": ("warm-up", 120, 0.0), **sent}, outcomes=outcomes, trajectories=trajectories,
+                      joint_states=states, executions=executions, last_poses=last_poses, hardware="lag")
+
+
+def test_execution_figures_check_every_path_of_a_recording(robot):
+    s = summarize(_executed_recording(robot))
+    e = s["execution"]
+    assert (e["ok_outcomes"], e["ok_checked"], e["ok_executed_as_planned"]) == (2, 2, 1)
+    assert e["executed_share"] == 0.5 and e["trajectories_without_path"] == 0
+    assert e["ok_failures_by_kind"] == {"off its motion": 1, "ended off the path's last pose": 1}
+    assert [key for key, _ in e["ok_failure_examples"]] == ["C"]
+    assert e["ok_max_deviation"] == pytest.approx(0.01, rel=1e-6)
+    assert (e["error_trajectories"], e["error_paths_moved"]) == (2, 1)
+    assert [key for key, _ in e["error_moved_examples"]] == ["D"]
+    assert e["ran_to_end"] == 2 and e["final_pose_error_max"] > 1e-3
+    text = "\n".join(report_lines(s))
+    assert "1 of 2 ok outcomes executed as planned (50.000 %)" in text and "that moved the robot: 1" in text
+
+
+def test_refusals_the_targets_name_and_the_stalls_are_counted():
+    rec = _recording(outcomes={**_recording().outcomes,
+                               "p6": [(16.0, {"status": "error", "reason": "the robot is moving on a motion this "
+                                                                          "planner did not send (...)"})]},
+                     stalls=[{"t_stop": 12.0, "t_cont": 14.0, "length_s": 2.0, "state_at_stop": "executing"}])
+    s = summarize(rec)
+    assert s["refusals"] == {"did_not_send": 1, "no_or_stale_joint_states": 0}
+    assert s["stalls"] == [{"at_s": 2.0, "length_s": 2.0, "state_at_stop": "executing"}]
+    assert s["execution"] is None and "execution check: no trajectories recorded" in "\n".join(report_lines(s))
+
+
+def test_hardware_choices_are_controller_parameters():
+    assert controller_parameters("lag", ["receipt_delay_ms:=40.0"]) == [
+        "hardware:=lag", "hardware_time_constant_ms:=10.0", "receipt_delay_ms:=40.0"]
+    assert controller_parameters("position") == ["state_interfaces:=[position]"]
+    assert controller_parameters(None) == []
+    with pytest.raises(ValueError):
+        controller_parameters("servo")
+    waits = stall_times(np.random.default_rng(4), 10.0, 50)
+    assert waits == stall_times(np.random.default_rng(4), 10.0, 50)
+    assert all(5.0 <= w <= 15.0 and 1.5 <= length <= 2.5 for w, length in waits)

@@ -12,7 +12,8 @@ the planner published and the ``sensor_msgs/JointState`` messages the controller
   the command swept over the ``lag`` before the state's stamp (a lagging servo trails the command;
   :func:`deviations`).
 - An ok path was executed as planned (:func:`check_ok_path`) if every joint state stamped in its window
-  (from its stamp until a later trajectory takes over, at most its end + ``settle``) agrees with its
+  (from its stamp + the lag until a later trajectory takes over, at most its end + ``settle``; before
+  the stamp the command is not the message's, so the lag window would reach outside it) agrees with its
   message, and, if it ran to its end, the platform pose of the settled joint states by our own forward
   kinematics (:mod:`.loop_closure_fk`) is the path's last pose within ``pose_tolerance``.
 - An error path's trajectory moved the robot (:func:`check_error_path`) if some joint state after its
@@ -227,7 +228,7 @@ def check_ok_path(traj: Commanded, states: JointStates, geometry: Geometry, last
     """
     end = traj.end_ns + tol.settle_ns
     ran_to_end = until_ns is None or until_ns >= end
-    window = states.ordered(traj.joint_names).between(traj.stamp_ns, end if ran_to_end else until_ns - 1)
+    window = states.ordered(traj.joint_names).between(traj.stamp_ns + tol.lag_ns, end if ran_to_end else until_ns - 1)
     dev = deviations(traj, window, tol.lag_ns)
     worst = int(np.argmax(dev)) if dev.size else -1
     reasons = []
@@ -275,11 +276,11 @@ def check_error_path(traj: Commanded, states: JointStates, expected: Commanded, 
     """Whether an error path's trajectory ``traj`` moved the robot, rather than the motion ``expected`` without it.
 
     ``expected`` is what the robot should do instead: the last ok path's trajectory, or a hold of its
-    state at rest. Only joint states stamped from ``traj``'s stamp until ``until_ns`` (a later ok
+    state at rest. Only joint states stamped from ``traj``'s stamp + the lag until ``until_ns`` (a later ok
     trajectory's take-over; None: its end + settle) count.
     """
     end = traj.end_ns + tol.settle_ns if until_ns is None else min(until_ns - 1, traj.end_ns + tol.settle_ns)
-    window = states.ordered(traj.joint_names).between(traj.stamp_ns, end)
+    window = states.ordered(traj.joint_names).between(traj.stamp_ns + tol.lag_ns, end)
     on_it = deviations(traj, window, tol.lag_ns) <= tol.tolerance
     off_expected = deviations(expected, window.ordered(expected.joint_names), tol.lag_ns)
     moved = on_it & (off_expected > tol.tolerance)

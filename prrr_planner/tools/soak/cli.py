@@ -10,6 +10,7 @@ from pathlib import Path
 
 import prrr_planner.tools.soak as package
 from prrr_planner.tools.ros_env import loopback_domain
+from prrr_planner.tools.soak.faults import HARDWARE
 
 
 def parser() -> argparse.ArgumentParser:
@@ -22,6 +23,13 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--seed", type=int, default=0, help="seed of the paths' random generator (0)")
     ap.add_argument("--kill-controller-every", type=float, default=0.0, metavar="S",
                     help="SIGKILL the controller mid-motion every S s and restart it (0 = never)")
+    ap.add_argument("--stall-every", type=float, default=0.0, metavar="S",
+                    help="SIGSTOP the controller for 1.5-2.5 s about every S s, then SIGCONT (0 = never)")
+    ap.add_argument("--hardware", choices=sorted(HARDWARE), default=None,
+                    help="the controller's hardware model: ideal, lag (10 ms), mock (velocity 0), position "
+                         "(no velocity state interface); default: the controller's defaults")
+    ap.add_argument("--controller-param", action="append", default=[], metavar="NAME:=VALUE",
+                    help="controller parameter (after --hardware's)")
     ap.add_argument("--burst", type=int, default=0, metavar="N", help="also publish N paths back to back ...")
     ap.add_argument("--burst-every", type=float, default=30.0, metavar="S",
                     help="... every S s, the first at min(S, half the stream) (30)")

@@ -37,6 +37,40 @@ def outcome_lines(s: dict) -> list[str]:
     return lines
 
 
+def execution_lines(s: dict) -> list[str]:
+    """The independent execution check of the ok and error paths, the refusals the targets name, the stalls."""
+    lines = [f"hardware: {s['hardware']}; refused 'did not send': {s['refusals']['did_not_send']}, for no or "
+             f"stale joint states: {s['refusals']['no_or_stale_joint_states']}"]
+    if s["planner_executions"]:
+        counts = s["planner_executions"].items()
+        lines.append("planner's execution statuses: " + ", ".join(f"{k} {v}" for k, v in counts))
+    if s["stalls"]:
+        lines.append(f"controller stalls (SIGSTOP): {len(s['stalls'])}, "
+                     + ", ".join(f"{d['length_s']:.1f} s at {d['at_s']:.1f} s ({d['state_at_stop'] or '?'})"
+                                 for d in s["stalls"]))
+    e = s["execution"]
+    if e is None:
+        return lines + ["execution check: no trajectories recorded"]
+    t = e["tolerances"]
+    lines.append(f"execution check (tolerance {t['tolerance']:g}, lag {t['lag_ms']:g} ms, pose {t['pose_tolerance']:g}"
+                 f"): {e['ok_executed_as_planned']} of {e['ok_outcomes']} ok outcomes executed as planned "
+                 f"({_percent(e['executed_share'])}); checked {e['ok_checked']}, without a trajectory "
+                 f"{e['ok_without_trajectory']}; max deviation {_num(e['ok_max_deviation'])}, p99 "
+                 f"{_num(e['ok_p99_deviation'])}; ran to the end {e['ran_to_end']}, final pose error max "
+                 f"{_num(e['final_pose_error_max'])}")
+    lines += [f"   ok not as planned x{n}: {kind}" for kind, n in e["ok_failures_by_kind"].items()]
+    lines += [f"   e.g. path {key}: {why}" for key, why in e["ok_failure_examples"]]
+    lines.append(f"error paths with a trajectory published: {e['error_trajectories']}, that moved the robot: "
+                 f"{e['error_paths_moved']}; trajectories without a path {e['trajectories_without_path']}, "
+                 f"undecodable {e['trajectories_undecodable']}; joint states {e['joint_states_decoded']}")
+    lines += [f"   moved: path {key}: {why}" for key, why in e["error_moved_examples"]]
+    return lines
+
+
+def _num(v) -> str:
+    return "n/a" if v is None else f"{v:.3g}"
+
+
 def memory_lines(s: dict) -> list[str]:
     """Resident memory of the nodes and the client, and the controller's per process."""
     lines = []
@@ -89,7 +123,7 @@ def report_lines(s: dict) -> list[str]:
     """The whole report, one string per line."""
     head = [f"\n== soak: {s['command']}", f"code: {s['code']}",
             f"ROS_DOMAIN_ID {s['domain_id']}, logs in {s['logdir']}; warm-up (first plan) {s['warmup_s']:.1f} s"]
-    return head + outcome_lines(s) + memory_lines(s) + timing_lines(s)
+    return head + outcome_lines(s) + execution_lines(s) + memory_lines(s) + timing_lines(s)
 
 
 def report(s: dict) -> None:

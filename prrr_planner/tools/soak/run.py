@@ -5,7 +5,6 @@ from __future__ import annotations
 import hashlib
 import os
 import pickle
-import signal
 import struct
 import sys
 import threading
@@ -16,7 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
+from prrr_planner.nodes.protocol import EXECUTION_STATUS, PATH_STATUS
 from prrr_planner.tools.paths import circle
+from prrr_planner.tools.soak.faults import controller_parameters, kill_loop, stall_loop
 from prrr_planner.tools.soak.processes import ProcessProbe, load_average
 from prrr_planner.tools.soak.summary import Recording, Sample
 
@@ -66,9 +67,8 @@ def _soak_client(soak: Soak):
     class Client(PlannerClient):
         def _sub(self, kind, topic, key, qos):
             sub = self.node.create_subscription
-            if key == "trajectory":                  # the last few kept raw, for an execution failure
-                self.subscriptions[key] = sub(kind, topic, lambda d: soak.recent.append(
-                    (time.monotonic(), time.time_ns(), d)), qos, raw=True)
+            if key == "trajectory":                  # every one kept raw, for the execution check after the run
+                self.subscriptions[key] = sub(kind, topic, soak.on_trajectory, qos, raw=True)
             elif key in ("pose", "actuators"):       # counted, never deserialized or kept
                 self.subscriptions[key] = sub(kind, topic, lambda _d: None, qos, raw=True)
             elif key == "joint_states":
@@ -105,6 +105,11 @@ class Soak:
         self.js_arrival = [[]]                   # per controller process: arrival times (monotonic)
         self.js_stamp = [[]]                     # per controller process: header stamps (s)
         self.js_bad = 0
+        self.js_raw = []                         # every joint state (CDR bytes), for the execution check
+        self.trajectories = []                   # (client time, CDR bytes) of every trajectory published
+        self.executions = defaultdict(list)      # path_seq -> the planner's execution statuses' values
+        self.last_poses = {}                     # path stamp key -> its last pose (3,)
+        self.stalls = []                         # dicts: SIGSTOP time, SIGCONT time, controller state
         self.samples: list[Sample] = []
         self.probe = ProcessProbe()
         self.kills = []                          # dicts: kill time, up time, ...
@@ -118,8 +123,9 @@ class Soak:
         self.code = code_fingerprint()
         self.planner = start_node("planner_node", *[a for p in args.param for a in ("-p", p)],
                                   domain_id=domain, log=self._log("planner.log"))
-        self.controllers = [self._start_controller()]
+        self.controllers = [self.start_controller()]
         self.client = _soak_client(self)
+        self.execution_status = self.client.path_status.removesuffix(PATH_STATUS) + EXECUTION_STATUS
 
     @property
     def controller(self):
@@ -130,9 +136,17 @@ class Soak:
         self.logs.append(log)
         return log
 
-    def _start_controller(self):
+    def start_controller(self):
         log = self._log(f"controller.{len(getattr(self, 'controllers', []))}.log")
-        return self.start_node("controller_node", domain_id=self.domain, log=log)
+        params = controller_parameters(self.args.hardware, self.args.controller_param)
+        return self.start_node("controller_node", *[a for p in params for a in ("-p", p)], domain_id=self.domain,
+                               log=log)
+
+    def on_trajectory(self, data: bytes) -> None:
+        t = time.monotonic()
+        self.recent.append((t, time.time_ns(), data))
+        with self.lock:
+            self.trajectories.append((t, data))
 
     def on_joint_states(self, data: bytes) -> None:
         t = time.monotonic()
@@ -143,6 +157,7 @@ class Soak:
         with self.lock:
             self.js_arrival[-1].append(t)
             self.js_stamp[-1].append(sec + nsec * 1e-9)
+            self.js_raw.append(data)
 
     def on_diagnostics(self, client, msg) -> None:
         t = time.monotonic()
@@ -156,6 +171,9 @@ class Soak:
                         self.outcomes[v["path_stamp"]].append((t, v))
                 elif s.name == client.controller_status_name:
                     self._on_controller_status(t, s)
+                elif s.name == self.execution_status:
+                    v = {kv.key: kv.value for kv in s.values}
+                    self.executions[v.get("path_seq", "")].append(v)
 
     def _on_controller_status(self, t: float, s) -> None:
         v = {kv.key: kv.value for kv in s.values}
@@ -195,6 +213,7 @@ class Soak:
         sec, nsec = self.client.publish_path(poses)
         key = f"{sec}.{nsec:09d}"
         self.sent[key] = (kind, len(poses), time.monotonic())
+        self.last_poses[key] = np.asarray(poses, dtype=float)[-1].copy()
         return key
 
     def wait_outcome(self, key: str, timeout: float):
@@ -223,31 +242,6 @@ class Soak:
                     self.crashes.append({"process": name, "pid": proc.pid, "returncode": proc.returncode,
                                          "t": time.monotonic()})
             stop.wait(1.0)
-
-    def kill_loop(self, stop: threading.Event, every: float) -> None:
-        """SIGKILL the controller mid-motion every ``every`` s, restart it and wait until it is matched."""
-        while not stop.wait(every):
-            deadline = time.monotonic() + 3.0           # mid-motion: wait (briefly) for it to execute
-            while self.controller_state != "executing" and time.monotonic() < deadline and not stop.is_set():
-                time.sleep(0.01)
-            old, state, t_kill = self.controller, self.controller_state, time.monotonic()
-            self.killed.add(old.pid)
-            os.kill(old.pid, signal.SIGKILL)
-            old.wait()
-            with self.lock:
-                n_old = len(self.js_arrival[-1])
-                self.js_arrival.append([])
-                self.js_stamp.append([])
-            self.controllers.append(self._start_controller())
-            up = self.wait_for_nodes(timeout=60.0)
-            t_up = time.monotonic()
-            with self.lock:
-                first_js = self.js_arrival[-1][0] if self.js_arrival[-1] else None
-            self.kills.append({"pid": old.pid, "t_kill": t_kill, "state_at_kill": state, "up": up, "t_up": t_up,
-                               "restart_s": t_up - t_kill, "joint_states_before": n_old,
-                               "first_joint_state_s": None if first_js is None else first_js - t_kill})
-            if not up:
-                return
 
     def close(self) -> None:
         from prrr_planner.nodes.client import stop
@@ -344,7 +338,10 @@ def run(args, domain: int, logdir: Path) -> Recording:
             soak.js_stamp = [[]]
         threads.append(_start(soak.sample, stop_threads))
         if args.kill_controller_every:
-            threads.append(_start(soak.kill_loop, stop_threads, args.kill_controller_every))
+            threads.append(_start(kill_loop, soak, stop_threads, args.kill_controller_every))
+        if args.stall_every:
+            threads.append(_start(stall_loop, soak, stop_threads, args.stall_every,
+                                  np.random.default_rng([args.seed, 1])))
         cpu0 = soak.cpu_seconds()
         streamed = stream(soak, args, rng)
         t_drained = drain(soak, args.outcome_timeout)
@@ -360,7 +357,9 @@ def run(args, domain: int, logdir: Path) -> Recording:
         sent=dict(soak.sent), outcomes=dict(soak.outcomes), verdicts=dict(soak.verdicts),
         js_arrival=soak.js_arrival, js_stamp=soak.js_stamp, samples=list(soak.samples), bursts=streamed.bursts,
         kills=soak.kills, crashes=soak.crashes, dumps=soak.dumps, controller_events=dict(soak.controller_events),
-        js_bad=soak.js_bad, cpu0=cpu0, cpu1=cpu1, exit_codes=soak.exit_codes)
+        js_bad=soak.js_bad, cpu0=cpu0, cpu1=cpu1, exit_codes=soak.exit_codes, hardware=args.hardware or "default",
+        trajectories=list(soak.trajectories), joint_states=list(soak.js_raw), executions=dict(soak.executions),
+        last_poses=dict(soak.last_poses), stalls=list(soak.stalls))
 
 
 def _progress(total: int, mode: str):

@@ -9,6 +9,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from prrr_planner.tools.soak.executed import check_recording, execution_counts, refusal_counts
+
 GAP_LIMIT_S = 0.050            # issue 8: no gap over 50 ms in the 100 Hz joint_states
 NODES = ("planner", "controller", "client")
 
@@ -35,7 +37,11 @@ class Recording:
     ``outcomes``: path stamp key -> [(arrival time, the planner's status values)], in arrival order.
     ``verdicts``: trajectory stamp -> ("accepted" | "refused", reason, time), the controller's first word.
     ``js_arrival`` / ``js_stamp``: per controller process, the arrival times and header stamps [s, ROS
-    time] of its ``joint_states``. ``kills``: per SIGKILL of the controller, a dict (``t_kill``, ``t_up``
+    time] of its ``joint_states``; ``joint_states``: all of them as CDR bytes, in arrival order;
+    ``trajectories``: (arrival time, CDR bytes) of every trajectory published to the controller;
+    ``executions``: path_seq -> the values of the planner's ``execution`` statuses for it; ``last_poses``:
+    path stamp key -> its last pose (3,); ``stalls``: per SIGSTOP of the controller, a dict. ``kills``:
+    per SIGKILL of the controller, a dict (``t_kill``, ``t_up``
     and figures). ``cpu0`` / ``cpu1``: CPU seconds per node at the stream's start / after the drain.
     """
 
@@ -64,6 +70,12 @@ class Recording:
     cpu0: dict = field(default_factory=dict)
     cpu1: dict = field(default_factory=dict)
     exit_codes: dict = field(default_factory=dict)
+    hardware: str = "default"
+    trajectories: list = field(default_factory=list)
+    joint_states: list = field(default_factory=list)
+    executions: dict = field(default_factory=dict)
+    last_poses: dict = field(default_factory=dict)
+    stalls: list = field(default_factory=list)
 
 
 def reason_class(reason: str) -> str:
@@ -218,10 +230,30 @@ def machine(rec: Recording) -> dict:
                      "cores": os.cpu_count()}}
 
 
-def summarize(rec: Recording) -> dict:
+def default_geometry():
+    """The shipped robot's geometry (the soak's nodes run it)."""
+    from prrr_planner.core.kinematics.config import load_robot_config
+    from prrr_planner.resources import default_robot_yaml
+    from prrr_planner.tools.loop_closure_fk import Geometry
+    return Geometry.from_config(load_robot_config(default_robot_yaml()))
+
+
+def execution_summary(rec: Recording, geometry=None) -> dict:
+    """The execution figures (the independent check of every path), the refusals the targets name, the stalls."""
+    errors = planner_outcomes(rec)["errors"]
+    checked = check_recording(rec, default_geometry() if geometry is None else geometry) if rec.trajectories \
+        else None
+    stalls = [{"at_s": round(d["t_stop"] - rec.t0, 3), "length_s": round(d["length_s"], 3),
+               "state_at_stop": d.get("state_at_stop", "")} for d in rec.stalls]
+    return {"hardware": rec.hardware, "execution": checked, "refusals": refusal_counts(errors),
+            "planner_executions": execution_counts(rec), "stalls": stalls}
+
+
+def summarize(rec: Recording, geometry=None) -> dict:
     """The figures of one run (the keys :func:`prrr_planner.tools.soak.report.report` prints and --json writes)."""
     out = planner_outcomes(rec)
     return {
+        **execution_summary(rec, geometry),
         "command": rec.command, "code": rec.code, "domain_id": rec.domain, "logdir": rec.logdir,
         "paths_sent": len(rec.sent) - (rec.warm in rec.sent), "stream_s": rec.t_end - rec.t0,
         "late_publishes": rec.late, "bursts": rec.bursts, "warmup_s": rec.warmup_s,
