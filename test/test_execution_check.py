@@ -14,6 +14,7 @@ from prrr_planner.tools.execution_check import (
     commanded_from_arrays,
     deviations,
     evaluate,
+    parting_ns,
 )
 from prrr_planner.tools.loop_closure_fk import Geometry, closure, platform_pose
 
@@ -210,7 +211,9 @@ def test_an_error_path_that_moved_the_robot_is_flagged(robot, geometry):
     held = JointStates(NAMES, stamps, np.broadcast_to(rest.positions, moving.positions.shape))
     still = check_error_path(traj, held, rest)
     tol = Tolerances()
-    window = (stamps >= STAMP + tol.lag_ns) & (stamps <= traj.end_ns + tol.settle_ns)
+    takeover = parting_ns(traj, rest, tol.tolerance)
+    assert STAMP < takeover < STAMP + 200_000_000         # where the motion leaves the rest
+    window = (stamps >= takeover + tol.lag_ns) & (stamps <= traj.end_ns + tol.settle_ns)
     assert not still.moved and still.checked == int(window.sum())
     # Joint states that follow neither do not count as the error path's motion.
     assert not check_error_path(traj, JointStates(NAMES, stamps, moving.positions + 0.01), rest).moved
@@ -222,3 +225,20 @@ def test_deviation_is_the_distance_outside_the_swept_range(robot):
     states = JointStates(("a",), at, np.array([[0.5], [0.485], [0.45]]))
     dev = deviations(traj, states, 20_000_000)        # the command swept [0.48, 0.5] over the last 20 ms
     assert dev == pytest.approx([0.0, 0.0, 0.03])
+
+
+def test_the_continuation_of_an_error_path_does_not_count_as_moving_the_robot(robot):
+    """Before its take-over an error path's trajectory is the running motion's continuation: followed, not moved."""
+    running = _message(robot)
+    stamp = STAMP + 300_000_000
+    cut = running.times >= 0.3
+    head_t = running.times[cut][:5] - 0.3                  # the continuation: the running motion's own points
+    new_q = running.positions[cut][4] + np.linspace(0.0, 0.05, 6)[1:, None]   # then something else
+    times = np.r_[head_t, head_t[-1] + 0.05 * np.arange(1, 6)]
+    positions = np.vstack([running.positions[cut][:5], new_q])
+    nan = np.full_like(positions, np.nan)
+    error = Commanded(stamp, NAMES, times, positions, nan, nan)
+    assert parting_ns(error, running, 1e-4) == stamp + round(head_t[-1] * 1e9)
+    stamps = _stamps()
+    followed_running = JointStates(NAMES, stamps, _true_motion(robot, (stamps - STAMP) * 1e-9))
+    assert not check_error_path(error, followed_running, running).moved

@@ -17,8 +17,8 @@ the planner published and the ``sensor_msgs/JointState`` messages the controller
   message, and, if it ran to its end, the platform pose of the settled joint states by our own forward
   kinematics (:mod:`.loop_closure_fk`) is the path's last pose within ``pose_tolerance``.
 - An error path's trajectory moved the robot (:func:`check_error_path`) if some joint state after its
-  stamp agrees with it and not with the motion the robot had without it (before their take-over they are
-  the same continuation, so only a state after it can tell them apart).
+  take-over agrees with it and not with the motion the robot had without it (before the take-over it is
+  the continuation of that motion, so only a state after it can tell them apart).
 
 Times are integer nanoseconds of the controller's clock (the joint states' and the trajectories' stamps).
 Pure numpy (the message is decoded by :func:`trajectory_from_message`, which imports the CDR decoder).
@@ -271,16 +271,31 @@ class ErrorCheck:
     deviation_from_expected: float
 
 
+def parting_ns(traj: Commanded, expected: Commanded, tolerance: float) -> int:
+    """Where ``traj`` leaves ``expected``: the time of its last point before the first one off it (ns).
+
+    A planner's trajectory begins with the continuation of the running motion, whose points lie on it; its
+    new motion begins at the take-over, the last point on it. Without any point off it, its end.
+    """
+    at = traj.stamp_ns + np.round(traj.times * 1e9).astype(np.int64)
+    on = evaluate(expected, at)
+    off = np.abs(traj.positions[:, [expected.joint_names.index(n) for n in traj.joint_names]] - on).max(axis=1)
+    first = int(np.argmax(off > tolerance)) if (off > tolerance).any() else len(at)
+    return int(at[max(first - 1, 0)])
+
+
 def check_error_path(traj: Commanded, states: JointStates, expected: Commanded, until_ns: int | None = None,
                      tol: Tolerances = Tolerances()) -> ErrorCheck:
     """Whether an error path's trajectory ``traj`` moved the robot, rather than the motion ``expected`` without it.
 
     ``expected`` is what the robot should do instead: the last ok path's trajectory, or a hold of its
-    state at rest. Only joint states stamped from ``traj``'s stamp + the lag until ``until_ns`` (a later ok
-    trajectory's take-over; None: its end + settle) count.
+    state at rest. Only joint states stamped from ``traj``'s take-over (:func:`parting_ns`) + the lag until
+    ``until_ns`` (a later ok trajectory's take-over; None: its end + settle) count: before it, ``traj`` is
+    the continuation of the running motion, which the robot may well execute.
     """
     end = traj.end_ns + tol.settle_ns if until_ns is None else min(until_ns - 1, traj.end_ns + tol.settle_ns)
-    window = states.ordered(traj.joint_names).between(traj.stamp_ns + tol.lag_ns, end)
+    start = parting_ns(traj, expected, tol.tolerance) + tol.lag_ns
+    window = states.ordered(traj.joint_names).between(start, end)
     on_it = deviations(traj, window, tol.lag_ns) <= tol.tolerance
     off_expected = deviations(expected, window.ordered(expected.joint_names), tol.lag_ns)
     moved = on_it & (off_expected > tol.tolerance)
