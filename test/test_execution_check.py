@@ -167,7 +167,7 @@ def test_a_10ms_lag_stays_within_the_lag_window(robot, geometry):
     result = check_ok_path(traj, JointStates(NAMES, stamps, lagged), geometry, P1)
     assert result.executed, result.reason               # ... and within the range swept over the lag window
     assert result.final_pose_error < 1e-6
-    no_lag = Tolerances(lag_ns=0)
+    no_lag = Tolerances(lag_ns=0, lead_ns=0)
     assert not check_ok_path(traj, JointStates(NAMES, stamps, lagged), geometry, P1, tol=no_lag).executed
 
 
@@ -225,6 +225,8 @@ def test_deviation_is_the_distance_outside_the_swept_range(robot):
     states = JointStates(("a",), at, np.array([[0.5], [0.485], [0.45]]))
     dev = deviations(traj, states, 20_000_000)        # the command swept [0.48, 0.5] over the last 20 ms
     assert dev == pytest.approx([0.0, 0.0, 0.03])
+    ahead = deviations(traj, JointStates(("a",), at[:1], np.array([[0.515]])), 20_000_000, 10_000_000)
+    assert ahead == pytest.approx([0.005])              # ... and up to 0.51 over the next 10 ms
 
 
 def test_the_continuation_of_an_error_path_does_not_count_as_moving_the_robot(robot):
@@ -242,3 +244,16 @@ def test_the_continuation_of_an_error_path_does_not_count_as_moving_the_robot(ro
     stamps = _stamps()
     followed_running = JointStates(NAMES, stamps, _true_motion(robot, (stamps - STAMP) * 1e-9))
     assert not check_error_path(error, followed_running, running).moved
+
+
+def test_a_state_one_period_ahead_agrees_within_the_lead_only(robot, geometry):
+    """JTC writes the command one update period ahead: a mirrored state read early leads by up to a period."""
+    traj = _message(robot)
+    stamps = _stamps()
+    ahead = _true_motion(robot, (stamps - STAMP + 7_000_000) * 1e-9)      # 7 ms ahead everywhere
+    states = JointStates(NAMES, stamps, ahead)
+    assert check_ok_path(traj, states, geometry, P1).executed
+    strict = check_ok_path(traj, states, geometry, P1, tol=Tolerances(lead_ns=0))
+    assert not strict.executed and "off its motion" in strict.reason
+    too_far = _true_motion(robot, (stamps - STAMP + 15_000_000) * 1e-9)   # beyond one period (10 ms)
+    assert not check_ok_path(traj, JointStates(NAMES, stamps, too_far), geometry, P1).executed

@@ -9,8 +9,10 @@ the planner published and the ``sensor_msgs/JointState`` messages the controller
   positions and velocities, else linear; before the first point it holds point 0, after the last it
   holds the last (:func:`evaluate`). The polynomials are written here, not taken from the core.
 - A joint state agrees with a commanded motion if each position lies within ``tolerance`` of the range
-  the command swept over the ``lag`` before the state's stamp (a lagging servo trails the command;
-  :func:`deviations`).
+  the command swept from ``lag`` before the state's stamp to ``lead`` after it (:func:`deviations`): a
+  lagging servo trails the command; and JTC writes the trajectory sampled one update period ahead, so a
+  servo that mirrors its command (ideal or mock hardware) reads up to one period ahead of its stamp
+  whenever a controller cycle comes early after a late one.
 - An ok path was executed as planned (:func:`check_ok_path`) if every joint state stamped in its window
   (from its stamp + the lag until a later trajectory takes over, at most its end + ``settle``; before
   the stamp the command is not the message's, so the lag window would reach outside it) agrees with its
@@ -32,7 +34,7 @@ import numpy as np
 
 from prrr_planner.tools.loop_closure_fk import Geometry, platform_pose
 
-LAG_SAMPLES = 11              # command samples over the lag window
+LAG_SAMPLES = 16              # command samples over the window from the lag before to the lead after
 
 
 @dataclass(frozen=True)
@@ -156,6 +158,7 @@ class Tolerances:
     ----------
     tolerance : m, rad beyond the range the command swept over the lag window.
     lag_ns : the joint states may trail the command by up to this long, ns.
+    lead_ns : ... and lead it by up to this long (JTC's one update period ahead: 10 ms at 100 Hz), ns.
     settle_ns : after the last point, the joint states are checked this long, ns; the last of them gives the
         final pose.
     pose_tolerance : m, rad between the final platform pose and the path's last pose.
@@ -163,15 +166,19 @@ class Tolerances:
 
     tolerance: float = 1e-4
     lag_ns: int = 20_000_000
+    lead_ns: int = 10_000_000
     settle_ns: int = 300_000_000
     pose_tolerance: float = 1e-4
 
 
-def deviations(traj: Commanded, states: JointStates, lag_ns: int) -> np.ndarray:
-    """Per joint state (n,): largest distance (m, rad) of its positions to the range ``traj`` swept over the lag."""
+def deviations(traj: Commanded, states: JointStates, lag_ns: int, lead_ns: int = 0) -> np.ndarray:
+    """Per joint state (n,): largest distance (m, rad) of its positions to the range ``traj`` swept around it.
+
+    The range is over [stamp - ``lag_ns``, stamp + ``lead_ns``] (:data:`LAG_SAMPLES` samples).
+    """
     if not len(states.stamps_ns):
         return np.zeros(0)
-    back = np.linspace(0, lag_ns, LAG_SAMPLES).astype(np.int64)
+    back = np.linspace(-lead_ns, lag_ns, LAG_SAMPLES).astype(np.int64)
     at = (states.stamps_ns[:, None] - back[None, :]).reshape(-1)
     commanded = evaluate(traj, at).reshape(len(states.stamps_ns), LAG_SAMPLES, -1)
     low, high = commanded.min(axis=1), commanded.max(axis=1)
@@ -229,7 +236,7 @@ def check_ok_path(traj: Commanded, states: JointStates, geometry: Geometry, last
     end = traj.end_ns + tol.settle_ns
     ran_to_end = until_ns is None or until_ns >= end
     window = states.ordered(traj.joint_names).between(traj.stamp_ns + tol.lag_ns, end if ran_to_end else until_ns - 1)
-    dev = deviations(traj, window, tol.lag_ns)
+    dev = deviations(traj, window, tol.lag_ns, tol.lead_ns)
     worst = int(np.argmax(dev)) if dev.size else -1
     reasons = []
     if not dev.size:
@@ -296,8 +303,8 @@ def check_error_path(traj: Commanded, states: JointStates, expected: Commanded, 
     end = traj.end_ns + tol.settle_ns if until_ns is None else min(until_ns - 1, traj.end_ns + tol.settle_ns)
     start = parting_ns(traj, expected, tol.tolerance) + tol.lag_ns
     window = states.ordered(traj.joint_names).between(start, end)
-    on_it = deviations(traj, window, tol.lag_ns) <= tol.tolerance
-    off_expected = deviations(expected, window.ordered(expected.joint_names), tol.lag_ns)
+    on_it = deviations(traj, window, tol.lag_ns, tol.lead_ns) <= tol.tolerance
+    off_expected = deviations(expected, window.ordered(expected.joint_names), tol.lag_ns, tol.lead_ns)
     moved = on_it & (off_expected > tol.tolerance)
     first = int(np.argmax(moved)) if moved.any() else -1
     return ErrorCheck(int(window.stamps_ns.size), bool(moved.any()),

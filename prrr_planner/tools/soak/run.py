@@ -313,7 +313,25 @@ def drain(soak: Soak, timeout: float) -> float:
                 break
         time.sleep(0.1)
     time.sleep(1.0)                                   # the controller's verdict on the last trajectory
+    _wait_for_the_last_end(soak, at_most=timeout)
     return time.monotonic()
+
+
+def _wait_for_the_last_end(soak: Soak, at_most: float, settle_s: float = 0.5) -> None:
+    """Sleep until the last trajectory published has ended (system clock) + ``settle_s``, at most ``at_most`` s.
+
+    The execution check needs settled joint states after it to check the last path's end pose.
+    """
+    from prrr_planner.tools.execution_check import trajectory_from_message
+    with soak.lock:
+        last = soak.trajectories[-1][1] if soak.trajectories else None
+    if last is None:
+        return
+    try:
+        end_ns = trajectory_from_message(last).end_ns
+    except Exception:                  # noqa: BLE001 - not ours to judge here: the check counts it
+        return
+    time.sleep(min(max((end_ns - time.time_ns()) * 1e-9 + settle_s, 0.0), at_most))
 
 
 def _start(target, *args) -> threading.Thread:
