@@ -257,3 +257,15 @@ def test_a_state_one_period_ahead_agrees_within_the_lead_only(robot, geometry):
     assert not strict.executed and "off its motion" in strict.reason
     too_far = _true_motion(robot, (stamps - STAMP + 15_000_000) * 1e-9)   # beyond one period (10 ms)
     assert not check_ok_path(traj, JointStates(NAMES, stamps, too_far), geometry, P1).executed
+
+
+def test_a_late_controller_cycle_is_named_by_the_gap_before_the_worst_state(robot, geometry):
+    traj = _message(robot)
+    stamps = _stamps()
+    q = _true_motion(robot, (stamps - STAMP) * 1e-9)
+    late = stamps == STAMP + 500_000_000
+    q[late] = _true_motion(robot, [0.5 - 0.040])             # it stood still 40 ms: trails by 40 ms
+    keep = ~((stamps > STAMP + 460_000_000) & (stamps < STAMP + 500_000_000))   # no joint states meanwhile
+    result = check_ok_path(traj, JointStates(NAMES, stamps[keep], q[keep]), geometry, P1)
+    assert not result.executed and result.worst_ns == STAMP + 500_000_000
+    assert result.gap_before_ns == 40_000_000 and "40.0 ms after the one before" in result.reason

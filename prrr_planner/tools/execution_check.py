@@ -195,6 +195,8 @@ class OkCheck:
     checked : joint states compared with the message.
     max_deviation : largest :func:`deviations` of them, m or rad (0 if none).
     worst_ns : stamp of the joint state with it (0 if none).
+    gap_before_ns : time from the joint state before it to it, ns (0 if none): a late controller cycle shows
+        as a gap beyond the lag (the joint did not move in it, so it trails the command by the gap).
     ran_to_end : whether no later trajectory took over before its end + settle.
     final_pose_error : max |FK(settled joint state) - last pose| (m, rad); None if it did not run to its end.
     planned_pose_error : the same for the message's last point (the plan's own end); None without a last pose.
@@ -204,6 +206,7 @@ class OkCheck:
     checked: int
     max_deviation: float
     worst_ns: int
+    gap_before_ns: int
     ran_to_end: bool
     final_pose_error: float | None
     planned_pose_error: float | None
@@ -241,8 +244,13 @@ def check_ok_path(traj: Commanded, states: JointStates, geometry: Geometry, last
     reasons = []
     if not dev.size:
         reasons.append("no joint states in its window")
-    elif dev[worst] > tol.tolerance:
-        reasons.append(f"joint states {dev[worst]:.3g} off its motion at {window.stamps_ns[worst]} ns")
+    gap = 0
+    if dev.size:
+        i = int(np.searchsorted(states.stamps_ns, window.stamps_ns[worst]))
+        gap = int(window.stamps_ns[worst] - states.stamps_ns[i - 1]) if i > 0 else 0
+    if dev.size and dev[worst] > tol.tolerance:
+        reasons.append(f"joint states {dev[worst]:.3g} off its motion at {window.stamps_ns[worst]} ns "
+                       f"({gap / 1e6:.1f} ms after the one before)")
     final = planned = None
     if last_pose is not None:
         pose = np.asarray(last_pose, dtype=float)
@@ -257,7 +265,7 @@ def check_ok_path(traj: Commanded, states: JointStates, geometry: Geometry, last
         elif ran_to_end and dev.size:
             reasons.append("no settled joint state after its end")
     return OkCheck(int(dev.size), float(dev[worst]) if dev.size else 0.0,
-                   int(window.stamps_ns[worst]) if dev.size else 0, ran_to_end, final, planned, "; ".join(reasons))
+                   int(window.stamps_ns[worst]) if dev.size else 0, gap, ran_to_end, final, planned, "; ".join(reasons))
 
 
 @dataclass(frozen=True)

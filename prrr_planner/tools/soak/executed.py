@@ -133,7 +133,8 @@ def check_recording(rec, geometry, tol: Tolerances | None = None) -> dict:
             finals.append(result.final_pose_error)
         if not result.executed:
             failures.append((p.key, result.reason))
-            reasons.update(_reason_kinds(result.reason))
+            late_cycle = result.gap_before_ns > tol.lag_ns + tol.lead_ns
+            reasons.update(_reason_kinds(result.reason, late_cycle))
     moved = []
     errors = [p for p in links if p.status == "error" and p.trajectory is not None and p.streamed]
     for p in errors:
@@ -164,9 +165,15 @@ def check_recording(rec, geometry, tol: Tolerances | None = None) -> dict:
     }
 
 
-def _reason_kinds(reason: str) -> list[str]:
-    """The kinds of failure a check's reason names (one reason may name several)."""
-    kinds = {"off its motion": "off its motion", "no joint states": "no joint states in its window",
+def _reason_kinds(reason: str, late_cycle: bool = False) -> list[str]:
+    """The kinds of failure a check's reason names (one reason may name several).
+
+    ``late_cycle``: the worst joint state came more than the lag + lead after the one before it (the
+    controller's cycle was late: the joint stood still meanwhile).
+    """
+    off = "off its motion" + (" after a joint_states gap beyond lag + lead (a late controller cycle)"
+                              if late_cycle else "")
+    kinds = {"off its motion": off, "no joint states": "no joint states in its window",
              "last point": "last point not at the path's last pose", "ended": "ended off the path's last pose",
              "no settled": "no settled joint state after its end"}
     return [kind for text, kind in kinds.items() if text in reason]
