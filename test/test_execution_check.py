@@ -151,7 +151,7 @@ def test_ideal_execution_is_executed_as_planned(robot, geometry):
     stamps = _stamps()
     states = JointStates(NAMES, stamps, _true_motion(robot, (stamps - STAMP) * 1e-9))
     result = check_ok_path(traj, states, geometry, P1)
-    assert result.executed, result.reason
+    assert result.executed and result.on_time and result.late_states == 0, result.reason
     settled = STAMP + round((DURATION + 0.3) * 1e9)     # checked until its end + settle
     lag = Tolerances().lag_ns                           # ... from its stamp + the lag on
     assert result.checked == int(((stamps >= STAMP + lag) & (stamps <= settled)).sum()) and result.ran_to_end
@@ -177,7 +177,7 @@ def test_a_wrong_motion_is_flagged(robot, geometry):
     elsewhere = P1 + [0.002, 0.0, 0.0]                  # 2 mm further: off the motion and off the last pose
     states = JointStates(NAMES, stamps, _true_motion(robot, (stamps - STAMP) * 1e-9, elsewhere))
     result = check_ok_path(traj, states, geometry, P1)
-    assert not result.executed and "off its motion" in result.reason
+    assert not result.executed and "off its motion" in result.reason and not result.on_time
     assert result.final_pose_error == pytest.approx(0.002, rel=1e-3)
     assert "ended" in result.reason
     # A message that does not end at the path's last pose is flagged even if executed exactly.
@@ -269,3 +269,7 @@ def test_a_late_controller_cycle_is_named_by_the_gap_before_the_worst_state(robo
     result = check_ok_path(traj, JointStates(NAMES, stamps[keep], q[keep]), geometry, P1)
     assert not result.executed and result.worst_ns == STAMP + 500_000_000
     assert result.gap_before_ns == 40_000_000 and "40.0 ms after the one before" in result.reason
+    assert result.late_states == 1 and result.on_time and result.max_deviation_on_time < 1e-6
+    q[stamps == STAMP + 600_000_000] += 0.001                 # and one on time, off its motion
+    worse = check_ok_path(traj, JointStates(NAMES, stamps[keep], q[keep]), geometry, P1)
+    assert not worse.on_time and worse.max_deviation_on_time == pytest.approx(0.001, rel=1e-3)

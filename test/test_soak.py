@@ -189,6 +189,7 @@ def test_execution_figures_check_every_path_of_a_recording(robot):
     e = s["execution"]
     assert (e["ok_outcomes"], e["ok_checked"], e["ok_executed_as_planned"]) == (2, 2, 1)
     assert e["executed_share"] == 0.5 and e["trajectories_without_path"] == 0
+    assert e["ok_executed_on_time_states"] == 1 and e["late_cycle_states"] == 0
     assert e["ok_failures_by_kind"] == {"off its motion": 1, "ended off the path's last pose": 1}
     assert [key for key, _ in e["ok_failure_examples"]] == ["C"]
     assert e["ok_max_deviation"] == pytest.approx(0.01, rel=1e-6)

@@ -196,21 +196,27 @@ class OkCheck:
     max_deviation : largest :func:`deviations` of them, m or rad (0 if none).
     worst_ns : stamp of the joint state with it (0 if none).
     gap_before_ns : time from the joint state before it to it, ns (0 if none): a late controller cycle shows
-        as a gap beyond the lag (the joint did not move in it, so it trails the command by the gap).
+        as a gap beyond the lag + lead (the joint stood still in it, so it trails the command by the gap).
+    late_states : joint states in the window that came more than lag + lead after the one before.
+    max_deviation_on_time : largest deviation of the others, m or rad (0 if none).
     ran_to_end : whether no later trajectory took over before its end + settle.
     final_pose_error : max |FK(settled joint state) - last pose| (m, rad); None if it did not run to its end.
     planned_pose_error : the same for the message's last point (the plan's own end); None without a last pose.
     reason : '' if executed as planned, else why not.
+    on_time : whether it was, judged by the joint states after on-time controller cycles only.
     """
 
     checked: int
     max_deviation: float
     worst_ns: int
     gap_before_ns: int
+    late_states: int
+    max_deviation_on_time: float
     ran_to_end: bool
     final_pose_error: float | None
     planned_pose_error: float | None
     reason: str
+    on_time: bool
 
     @property
     def executed(self) -> bool:
@@ -221,6 +227,28 @@ def _pose_error(geometry: Geometry, q: np.ndarray, pose: np.ndarray) -> float:
     """The largest |FK(q) - pose| (m, rad), FK started at ``pose``; inf if it does not assemble there."""
     fk = platform_pose(geometry, q, pose)
     return float("inf") if fk is None else float(np.abs(fk - pose).max())
+
+
+def _gaps_before(states: JointStates, stamps_ns: np.ndarray) -> np.ndarray:
+    """For each of ``stamps_ns`` (stamps of ``states``): the time since the joint state before it, ns (0 first)."""
+    i = np.searchsorted(states.stamps_ns, stamps_ns)
+    return np.where(i > 0, stamps_ns - states.stamps_ns[np.maximum(i - 1, 0)], 0)
+
+
+def _pose_reasons(traj: Commanded, window: JointStates, geometry: Geometry, pose: np.ndarray, ran_to_end: bool,
+                  tol: Tolerances) -> tuple[float, float | None, list[str]]:
+    """(error of the message's last point, error of the settled joint state or None, reasons) against ``pose``."""
+    order = [traj.joint_names.index(n) for n in geometry.joint_names]
+    planned = _pose_error(geometry, traj.positions[-1][order], pose)
+    reasons = [f"its last point is {planned:.3g} from the path's last pose"] if planned > tol.pose_tolerance else []
+    final = None
+    if ran_to_end and window.stamps_ns.size and window.stamps_ns[-1] >= traj.end_ns + tol.lag_ns:
+        final = _pose_error(geometry, window.positions[-1][order], pose)
+        if final > tol.pose_tolerance:
+            reasons.append(f"the robot ended {final:.3g} from the path's last pose")
+    elif ran_to_end and window.stamps_ns.size:
+        reasons.append("no settled joint state after its end")
+    return planned, final, reasons
 
 
 def check_ok_path(traj: Commanded, states: JointStates, geometry: Geometry, last_pose=None,
@@ -240,32 +268,23 @@ def check_ok_path(traj: Commanded, states: JointStates, geometry: Geometry, last
     ran_to_end = until_ns is None or until_ns >= end
     window = states.ordered(traj.joint_names).between(traj.stamp_ns + tol.lag_ns, end if ran_to_end else until_ns - 1)
     dev = deviations(traj, window, tol.lag_ns, tol.lead_ns)
+    gaps = _gaps_before(states, window.stamps_ns)
+    late = gaps > tol.lag_ns + tol.lead_ns
     worst = int(np.argmax(dev)) if dev.size else -1
-    reasons = []
-    if not dev.size:
-        reasons.append("no joint states in its window")
-    gap = 0
-    if dev.size:
-        i = int(np.searchsorted(states.stamps_ns, window.stamps_ns[worst]))
-        gap = int(window.stamps_ns[worst] - states.stamps_ns[i - 1]) if i > 0 else 0
+    on_time = float(dev[~late].max()) if (~late).any() else 0.0
+    reasons = [] if dev.size else ["no joint states in its window"]
     if dev.size and dev[worst] > tol.tolerance:
         reasons.append(f"joint states {dev[worst]:.3g} off its motion at {window.stamps_ns[worst]} ns "
-                       f"({gap / 1e6:.1f} ms after the one before)")
-    final = planned = None
+                       f"({gaps[worst] / 1e6:.1f} ms after the one before)")
+    planned = final = None
+    pose_reasons = []
     if last_pose is not None:
-        pose = np.asarray(last_pose, dtype=float)
-        order = [traj.joint_names.index(n) for n in geometry.joint_names]
-        planned = _pose_error(geometry, traj.positions[-1][order], pose)
-        if planned > tol.pose_tolerance:
-            reasons.append(f"its last point is {planned:.3g} from the path's last pose")
-        if ran_to_end and dev.size and window.stamps_ns[-1] >= traj.end_ns + tol.lag_ns:
-            final = _pose_error(geometry, window.positions[-1][order], pose)
-            if final > tol.pose_tolerance:
-                reasons.append(f"the robot ended {final:.3g} from the path's last pose")
-        elif ran_to_end and dev.size:
-            reasons.append("no settled joint state after its end")
+        planned, final, pose_reasons = _pose_reasons(traj, window, geometry, np.asarray(last_pose, float),
+                                                     ran_to_end, tol)
     return OkCheck(int(dev.size), float(dev[worst]) if dev.size else 0.0,
-                   int(window.stamps_ns[worst]) if dev.size else 0, gap, ran_to_end, final, planned, "; ".join(reasons))
+                   int(window.stamps_ns[worst]) if dev.size else 0, int(gaps[worst]) if dev.size else 0,
+                   int(late.sum()), on_time, ran_to_end, final, planned, "; ".join(reasons + pose_reasons),
+                   bool(dev.size) and on_time <= tol.tolerance and not pose_reasons)
 
 
 @dataclass(frozen=True)

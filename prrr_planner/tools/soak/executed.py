@@ -10,7 +10,10 @@ the trajectory's header stamp), and
 - each error path's published trajectory is checked for having moved the robot, against the last ok
   path's trajectory before it (or the robot at rest before the first).
 
-The figures say how many ok outcomes were executed as planned and why the others were not.
+The figures say how many ok outcomes were executed as planned and why the others were not; and how many
+were, judged only by the joint states of controller cycles on time (a joint state more than lag + lead
+after the one before comes from a late cycle of the controller's loop: its joint stood still meanwhile,
+which says something of the controller's process, not of the plan).
 """
 
 from __future__ import annotations
@@ -122,13 +125,15 @@ def check_recording(rec, geometry, tol: Tolerances | None = None) -> dict:
     ok = sorted((p for p in links if p.status == "ok" and p.trajectory is not None),
                 key=lambda p: p.trajectory.stamp_ns)
     takeovers = np.array([_takeover(p) for p in ok], dtype=np.int64)
-    failures, reasons, deviations, finals = [], Counter(), [], []
+    failures, reasons, deviations, finals, on_time, late = [], Counter(), [], [], 0, 0
     for i, p in enumerate(ok):
         until = int(takeovers[i + 1]) if i + 1 < len(ok) else None
         result = check_ok_path(p.trajectory, states, geometry, p.last_pose, until, tol)
         if not p.streamed:
             continue
         deviations.append(result.max_deviation)
+        on_time += result.on_time
+        late += result.late_states
         if result.final_pose_error is not None:
             finals.append(result.final_pose_error)
         if not result.executed:
@@ -157,6 +162,8 @@ def check_recording(rec, geometry, tol: Tolerances | None = None) -> dict:
         "ok_outcomes": ok_streamed, "ok_checked": checked, "ok_without_trajectory": ok_streamed - checked,
         "ok_executed_as_planned": checked - len(failures),
         "executed_share": (checked - len(failures)) / ok_streamed if ok_streamed else None,
+        "ok_executed_on_time_states": on_time, "late_cycle_states": late,
+        "executed_share_on_time_states": on_time / ok_streamed if ok_streamed else None,
         "ok_failures_by_kind": dict(reasons), "ok_failure_examples": failures[:EXAMPLES],
         "ok_max_deviation": float(dev.max()) if dev.size else None,
         "ok_p99_deviation": float(np.percentile(dev, 99)) if dev.size else None,

@@ -58,6 +58,9 @@ def execution_lines(s: dict) -> list[str]:
                  f"{e['ok_without_trajectory']}; max deviation {_num(e['ok_max_deviation'])}, p99 "
                  f"{_num(e['ok_p99_deviation'])}; ran to the end {e['ran_to_end']}, final pose error max "
                  f"{_num(e['final_pose_error_max'])}")
+    lines.append(f"   judged by on-time joint states only: {e['ok_executed_on_time_states']} "
+                 f"({_percent(e['executed_share_on_time_states'])}); joint states after a late controller cycle "
+                 f"in the ok windows: {e['late_cycle_states']}")
     lines += [f"   ok not as planned x{n}: {kind}" for kind, n in e["ok_failures_by_kind"].items()]
     lines += [f"   e.g. path {key}: {why}" for key, why in e["ok_failure_examples"]]
     lines.append(f"error paths with a trajectory published: {e['error_trajectories']}, that moved the robot: "
