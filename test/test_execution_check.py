@@ -269,7 +269,7 @@ def test_a_late_controller_cycle_is_named_by_the_gap_before_the_worst_state(robo
     result = check_ok_path(traj, JointStates(NAMES, stamps[keep], q[keep]), geometry, P1)
     assert not result.executed and result.worst_ns == STAMP + 500_000_000
     assert result.gap_before_ns == 40_000_000 and "40.0 ms after the one before" in result.reason
-    assert result.late_states == 1 and result.on_time and result.max_deviation_on_time < 1e-6
+    assert result.late_states == 4 and result.on_time and result.max_deviation_on_time < 1e-6   # + 30 ms after
     q[stamps == STAMP + 600_000_000] += 0.001                 # and one on time, off its motion
     worse = check_ok_path(traj, JointStates(NAMES, stamps[keep], q[keep]), geometry, P1)
     assert not worse.on_time and worse.max_deviation_on_time == pytest.approx(0.001, rel=1e-3)

@@ -199,5 +199,8 @@ def test_a_controller_stalled_mid_motion(domain_id, tmp_path):
         assert "did not send" not in out.get("reason", ""), out
         robot.settle()
         figures = robot.check()
-        n_ok = sum(robot.outcome(k)["status"] == "ok" for k in (first, during, after))
-        _all_executed(figures, n_ok)
+        outs = {k: robot.outcome(k) for k in (first, during, after)}
+        n_ok = sum(o["status"] == "ok" for o in outs.values())
+        said = [(o["status"], o.get("reason", "")[:120]) for o in outs.values()]
+        assert figures["ok_executed_on_time_states"] == n_ok, (figures["ok_failure_examples"], said)
+        assert figures["error_paths_moved"] == 0, (figures["error_moved_examples"], said)

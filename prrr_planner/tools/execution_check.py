@@ -197,7 +197,8 @@ class OkCheck:
     worst_ns : stamp of the joint state with it (0 if none).
     gap_before_ns : time from the joint state before it to it, ns (0 if none): a late controller cycle shows
         as a gap beyond the lag + lead (the joint stood still in it, so it trails the command by the gap).
-    late_states : joint states in the window that came more than lag + lead after the one before.
+    late_states : joint states in the window from a late controller cycle (more than lag + lead after the one
+        before) or up to lag + lead after one (the servo's recovery).
     max_deviation_on_time : largest deviation of the others, m or rad (0 if none).
     ran_to_end : whether no later trajectory took over before its end + settle.
     final_pose_error : max |FK(settled joint state) - last pose| (m, rad); None if it did not run to its end.
@@ -235,6 +236,19 @@ def _gaps_before(states: JointStates, stamps_ns: np.ndarray) -> np.ndarray:
     return np.where(i > 0, stamps_ns - states.stamps_ns[np.maximum(i - 1, 0)], 0)
 
 
+def _after_late_cycles(stamps_ns: np.ndarray, gaps_ns: np.ndarray, limit_ns: int) -> np.ndarray:
+    """Which joint states (bool, like ``stamps_ns``) come from a late controller cycle or its recovery.
+
+    A late cycle: the joint state comes more than ``limit_ns`` after the one before. Its recovery: the
+    joint states up to ``limit_ns`` after it (a lagging servo catches up with the command it missed).
+    """
+    late_at = stamps_ns[gaps_ns > limit_ns]
+    if not late_at.size:
+        return np.zeros(stamps_ns.shape, dtype=bool)
+    i = np.searchsorted(late_at, stamps_ns, side="right") - 1          # the last late cycle at or before
+    return (i >= 0) & (stamps_ns - late_at[np.maximum(i, 0)] <= limit_ns)
+
+
 def _pose_reasons(traj: Commanded, window: JointStates, geometry: Geometry, pose: np.ndarray, ran_to_end: bool,
                   tol: Tolerances) -> tuple[float, float | None, list[str]]:
     """(error of the message's last point, error of the settled joint state or None, reasons) against ``pose``."""
@@ -269,7 +283,7 @@ def check_ok_path(traj: Commanded, states: JointStates, geometry: Geometry, last
     window = states.ordered(traj.joint_names).between(traj.stamp_ns + tol.lag_ns, end if ran_to_end else until_ns - 1)
     dev = deviations(traj, window, tol.lag_ns, tol.lead_ns)
     gaps = _gaps_before(states, window.stamps_ns)
-    late = gaps > tol.lag_ns + tol.lead_ns
+    late = _after_late_cycles(window.stamps_ns, gaps, tol.lag_ns + tol.lead_ns)
     worst = int(np.argmax(dev)) if dev.size else -1
     on_time = float(dev[~late].max()) if (~late).any() else 0.0
     reasons = [] if dev.size else ["no joint states in its window"]
