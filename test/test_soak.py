@@ -221,3 +221,12 @@ def test_hardware_choices_are_controller_parameters():
     waits = stall_times(np.random.default_rng(4), 10.0, 50)
     assert waits == stall_times(np.random.default_rng(4), 10.0, 50)
     assert all(5.0 <= w <= 15.0 and 1.5 <= length <= 2.5 for w, length in waits)
+
+
+def test_failure_kinds_name_where_and_why():
+    from prrr_planner.tools.soak.executed import _reason_kinds
+    assert _reason_kinds("joint states 0.1 off its motion at 5 ns; the robot ended 0.1 from the path's last pose") \
+        == ["off its motion", "ended off the path's last pose"]
+    assert _reason_kinds("joint states 0.1 off its motion at 5 ns", True, True) == [
+        "off its motion before its take-over (on its continuation) after a joint_states gap beyond lag + lead "
+        "(a late controller cycle)"]

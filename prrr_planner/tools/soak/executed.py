@@ -139,7 +139,8 @@ def check_recording(rec, geometry, tol: Tolerances | None = None) -> dict:
         if not result.executed:
             failures.append((p.key, result.reason))
             late_cycle = result.gap_before_ns > tol.lag_ns + tol.lead_ns
-            reasons.update(_reason_kinds(result.reason, late_cycle))
+            before_takeover = result.checked > 0 and result.worst_ns < int(takeovers[i])
+            reasons.update(_reason_kinds(result.reason, late_cycle, before_takeover))
     moved = []
     errors = [p for p in links if p.status == "error" and p.trajectory is not None and p.streamed]
     for p in errors:
@@ -172,14 +173,16 @@ def check_recording(rec, geometry, tol: Tolerances | None = None) -> dict:
     }
 
 
-def _reason_kinds(reason: str, late_cycle: bool = False) -> list[str]:
+def _reason_kinds(reason: str, late_cycle: bool = False, before_takeover: bool = False) -> list[str]:
     """The kinds of failure a check's reason names (one reason may name several).
 
     ``late_cycle``: the worst joint state came more than the lag + lead after the one before it (the
-    controller's cycle was late: the joint stood still meanwhile).
+    controller's cycle was late: the joint stood still meanwhile). ``before_takeover``: it is stamped
+    before the path's take-over, on the continuation of the running motion (the path was planned from a
+    state the robot was not in, e.g. a stale one).
     """
-    off = "off its motion" + (" after a joint_states gap beyond lag + lead (a late controller cycle)"
-                              if late_cycle else "")
+    off = "off its motion" + (" before its take-over (on its continuation)" if before_takeover else "") + (
+        " after a joint_states gap beyond lag + lead (a late controller cycle)" if late_cycle else "")
     kinds = {"off its motion": off, "no joint states": "no joint states in its window",
              "last point": "last point not at the path's last pose", "ended": "ended off the path's last pose",
              "no settled": "no settled joint state after its end"}
