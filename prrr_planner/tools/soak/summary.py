@@ -89,6 +89,15 @@ def reason_class(reason: str) -> str:
     return text[:140]
 
 
+def _header_stamp(rec: Recording, values: dict) -> str:
+    """The header stamp key of an ok path's trajectory (the controller answers by it).
+
+    The one its execution statuses name, else its outcome's ``trajectory_stamp`` (which names its take-over).
+    """
+    named = [v.get("trajectory_stamp", "") for v in rec.executions.get(str(values.get("path_seq")), [])]
+    return named[0] if named else values.get("trajectory_stamp", "")
+
+
 def planner_outcomes(rec: Recording) -> dict:
     """The planner's outcomes of the streamed paths: counts per status, error classes, missing, twice, ok."""
     kinds, errors = Counter(), Counter()
@@ -107,7 +116,7 @@ def planner_outcomes(rec: Recording) -> dict:
         if status == "error":
             errors[reason_class(values.get("reason", ""))] += 1
         elif status == "ok":
-            ok.append((key, values.get("trajectory_stamp", ""), t))
+            ok.append((key, _header_stamp(rec, values), t))
     return {"kinds": kinds, "errors": errors, "missing": missing, "twice": twice, "ok": ok}
 
 
