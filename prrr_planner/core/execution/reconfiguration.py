@@ -6,12 +6,14 @@ every λ_i in its stroke, the same working mode and the same sign of det A as at
 or type-two singularity crossed) and the dexterity at least ``min_dexterity`` (and > 0).
 
 :func:`search` tries the straight lines first (together, actuators first, platform first), then
-RRT-Connect (Kuffner & LaValle 2000) with a greedy shortcut, within a wall-clock budget. Every edge
+RRT-Connect (Kuffner & LaValle 2000) with a greedy shortcut, within a wall-clock budget, the platform
+turning the short way; if that finds nothing, the same with the platform turning the long way round
+(the other direction: a robot that turned past ±π can still turn back the way it came). Every edge
 is checked by dense sampling: steps ≤ ``spacing`` in the pose metric (x, y, L·φ) and in λ (Euclidean
 norms), the spacing of the trajectory's waypoints, which the downstream check of the executed motion
 (:mod:`~prrr_planner.core.execution.motion_check`) samples finer still. The result is densified to the same
-spacing. With the compiled kernels (numba) an edge check walks the samples one at a time and stops
-at the first unsafe one; without them numpy checks all samples at once.
+spacing. With the compiled kernels (numba, :mod:`.reconfiguration_compiled`) an edge check walks the
+samples one at a time and stops at the first unsafe one; without them numpy checks all samples at once.
 
 Example
 -------
@@ -23,6 +25,7 @@ Example
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -30,11 +33,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import jit
-from ..jit import jit as compiled_function
 from ..kinematics.angles import wrap_angle
-from ..kinematics.compiled import objective, platform_joint
-from ..kinematics.geometry import kernel_geometry, warm_up_geometry
+from ..kinematics.geometry import kernel_geometry
 from ..kinematics.robot import Robot
+from . import reconfiguration_compiled
 
 _STEP = 0.1              # RRT extension step in the metric (x, y, L·φ, λ), m
 _PHI_MARGIN = 0.6        # the search samples φ this far beyond the start's and goal's, rad
@@ -53,8 +55,10 @@ class Reconfiguration:
     method : 'together', 'actuators first', 'platform first' or 'search' ('' if none).
     message : a summary, or why there is no motion.
     elapsed_s : wall time, s.
-    search_s : wall time of the search after the straight lines failed, s (0 if not needed).
-    nodes : configurations in both RRT trees (0 if not needed).
+    search_s : wall time of the searches after the straight lines failed, s (0 if not needed).
+    nodes : configurations in the RRT trees (0 if not needed).
+    long_way : the platform turns the long way round (2π less the short turn, the other direction):
+        no motion turning the short way was found.
     """
 
     poses: np.ndarray
@@ -65,6 +69,7 @@ class Reconfiguration:
     elapsed_s: float
     search_s: float = 0.0
     nodes: int = 0
+    long_way: bool = False
 
 
 class _Edges:
@@ -100,7 +105,7 @@ class _Edges:
         """(safe leading samples, steps n) of the segment a ↦ b; n + 1 safe samples: all of it."""
         n = self.steps(a, b) if n is None else n
         if self.compiled:
-            return int(_segment_prefix(a, b, n, self.geo, self.side, self.floor)), n
+            return int(reconfiguration_compiled.segment_prefix(a, b, n, self.geo, self.side, self.floor)), n
         ok = self.safe(self.samples(a, b, n))
         return (n + 1 if ok.all() else int(np.argmin(ok))), n
 
@@ -151,22 +156,30 @@ def _refused(message: str, t0: float, search_s: float = 0.0, nodes: int = 0) -> 
 
 def search(robot: Robot, start_pose, start_lambdas, goal_pose, goal_lambdas, *, spacing: float,
            min_dexterity: float, time_budget: float = 0.05, rng=None, max_iterations: int | None = None,
-           compiled: bool | None = None) -> Reconfiguration:
+           compiled: bool | None = None, stroke_margin: float = 0.0) -> Reconfiguration:
     """A safe motion from (start pose, start λ) to (goal pose, goal λ), or why there is none.
+
+    The platform turns the short way first (straight lines, then the search); if no motion turns
+    that way it tries the other way round (the long turn, 2π less the short one), straight lines
+    then the search, before it refuses.
 
     Parameters
     ----------
     robot : the robot.
-    start_pose, goal_pose : (3,) x, y [m], φ [rad]; the goal's φ is taken the short way round.
+    start_pose, goal_pose : (3,) x, y [m], φ [rad]; the goal's φ is reached the short way round, else the
+        long way (the returned poses then end at the goal's φ ± 2π).
     start_lambdas, goal_lambdas : (3,) λ, m.
     spacing : largest step between samples in (x, y, L·φ) and in λ, m (the map's δ).
     min_dexterity : lowest dexterity allowed anywhere along the motion (it is also kept > 0).
-    time_budget : wall-clock budget of the whole search, s (default 50 ms, the online budget).
+    time_budget : wall-clock budget of the search of each turn direction, s (default 50 ms, the online
+        budget); the long way is searched only when the short way found nothing.
     rng : seed or ``numpy.random.Generator`` of the RRT's samples.
-    max_iterations : RRT iterations at most (None: the time budget alone); a seeded search that
-        ends by this rule, not by the clock, is reproducible on any machine.
+    max_iterations : RRT iterations at most per turn direction (None: the time budget alone); a seeded
+        search that ends by this rule, not by the clock, is reproducible on any machine.
     compiled : check edges with the compiled kernel (None: when numba is available, see
         :func:`~prrr_planner.core.jit.use_compiled`) or with numpy; the same verdicts.
+    stroke_margin : the search samples the free λ this far inside their strokes, m (the planner's
+        margin of q_r); the edges are still checked against the strokes themselves.
 
     Returns
     -------
@@ -178,36 +191,87 @@ def search(robot: Robot, start_pose, start_lambdas, goal_pose, goal_lambdas, *, 
         raise ValueError(f"spacing must be > 0 m, got {spacing!r}")
     p0, p1 = np.asarray(start_pose, float).reshape(3), np.asarray(goal_pose, float).reshape(3).copy()
     l0, l1 = np.asarray(start_lambdas, float).reshape(3), np.asarray(goal_lambdas, float).reshape(3)
-    p1[2] = p0[2] + wrap_angle(p1[2] - p0[2])                        # turn the short way
-    a, b = np.r_[p0, l0], np.r_[p1, l1]
-    side = float(robot.singularity_side(p0[None], l0)[0])
-    edges = _Edges(robot, side, min_dexterity, spacing, jit.use_compiled(compiled))
-    ends = edges.safe(np.vstack([a, b]))
+    turn = wrap_angle(p1[2] - p0[2])
+    p1[2] = p0[2] + turn                                             # turn the short way
+    a, b = np.concatenate([p0, l0]), np.concatenate([p1, l1])
+    compiled = jit.use_compiled(compiled)
+    side, ends = _ends(robot, a, b, min_dexterity, compiled)
+    edges = _Edges(robot, side, min_dexterity, spacing, compiled)
     refusal = f"reconfiguration from the current state to the path start is not safe (min dexterity {min_dexterity}): "
     why = _unsafe_ends(robot, p0, l0, p1, l1, side, ends)
     if why:
         return _refused(refusal + why, t0)
+    rng = np.random.default_rng(rng)
+    found, short_why, search_s, nodes = _one_way(robot, edges, a, b, rng, t0 + time_budget, max_iterations,
+                                                 stroke_margin)
+    if found is not None or turn == 0.0:
+        return _finished(found, refusal + short_why, t0, search_s, nodes)
+    # The other way round: the same goal configuration (φ is 2π-periodic), turning 2π - |turn| the other way.
+    b_long = b.copy()
+    b_long[2] = p0[2] + turn - math.copysign(2.0 * math.pi, turn)
+    found, long_why, long_s, long_nodes = _one_way(robot, edges, a, b_long, rng, time.perf_counter() + time_budget,
+                                                   max_iterations, stroke_margin)
+    if found is not None:
+        found = dataclasses.replace(found, message=f"{found.message}, turning the long way "
+                                                   f"({b_long[2] - p0[2]:+.3f} rad)", long_way=True)
+    return _finished(found, f"{refusal}turning the short way ({turn:+.3f} rad): {short_why}; turning the long way "
+                            f"({b_long[2] - p0[2]:+.3f} rad): {long_why}", t0, search_s + long_s, nodes + long_nodes)
+
+
+def _finished(found: Reconfiguration | None, refusal: str, t0: float, search_s: float,
+              nodes: int) -> Reconfiguration:
+    """``found`` with the whole call's figures, or the refusal."""
+    if found is None:
+        return _refused(refusal, t0, search_s, nodes)
+    return dataclasses.replace(found, elapsed_s=time.perf_counter() - t0, search_s=search_s, nodes=nodes)
+
+
+def _one_way(robot: Robot, edges: _Edges, a: np.ndarray, b: np.ndarray, rng: np.random.Generator,
+             deadline: float, max_iterations: int | None,
+             stroke_margin: float) -> tuple[Reconfiguration | None, str, float, int]:
+    """The straight lines a ↦ b, then RRT-Connect and a greedy shortcut until ``deadline`` (perf_counter, s).
+
+    Returns (the motion or None, why none was found, search time [s], configurations in the trees).
+    """
     # 1. Straight lines, in three orders.
     found, worst = _straight_lines(robot, edges, a, b)
     if found is not None:
         name, c = found
-        return Reconfiguration(c[:, :3], c[:, 3:], True, name, name, time.perf_counter() - t0)
+        return Reconfiguration(c[:, :3], c[:, 3:], True, name, name, 0.0), "", 0.0, 0
     # 2. RRT-Connect in (x, y, φ, λ), then a greedy shortcut.
     t1 = time.perf_counter()
-    path, nodes = _rrt_connect(robot, edges, a, b, np.random.default_rng(rng), t0 + time_budget, max_iterations)
+    path, nodes = _rrt_connect(robot, edges, a, b, rng, deadline, max_iterations, stroke_margin)
     if path is None:
-        return _refused(refusal + "; ".join(worst) + "; no safe motion found by the search in "
-                        f"{(time.perf_counter() - t1) * 1e3:.1f} ms ({nodes} configurations)",
-                        t0, time.perf_counter() - t1, nodes)
-    path = _shortcut(edges, path, t0 + time_budget)
+        return None, ("; ".join(worst) + "; no safe motion found by the search in "
+                      f"{(time.perf_counter() - t1) * 1e3:.1f} ms ({nodes} configurations)"), \
+            time.perf_counter() - t1, nodes
+    path = _shortcut(edges, path, deadline)
     c = edges.densify(path)
-    if not edges.safe(c).all():                    # the compiled check disagrees at the bound (rounding)
-        return _refused("internal: the searched reconfiguration failed its final check", t0,
-                        time.perf_counter() - t1, nodes)
     search_s = time.perf_counter() - t1
+    if not edges.safe(c).all():                    # the compiled check disagrees at the bound (rounding)
+        return None, "internal: the searched reconfiguration failed its final check", search_s, nodes
     return Reconfiguration(c[:, :3], c[:, 3:], True, "search",
                            f"search: {len(path) - 1} straight pieces, {nodes} configurations, "
-                           f"{search_s * 1e3:.1f} ms", time.perf_counter() - t0, search_s, nodes)
+                           f"{search_s * 1e3:.1f} ms", 0.0), "", search_s, nodes
+
+
+def _ends(robot: Robot, a: np.ndarray, b: np.ndarray, min_dexterity: float,
+          compiled: bool) -> tuple[float, tuple[bool, bool]]:
+    """(sign of det A at the start a (0: infeasible or singular), whether a and b (6,) are safe on that side).
+
+    What :meth:`Robot.singularity_side` and :meth:`_Edges.safe` say, in one evaluation of both ends.
+    """
+    if compiled:
+        side, start_ok, goal_ok = reconfiguration_compiled.ends_kernel(a, b, kernel_geometry(robot),
+                                                                         float(min_dexterity))
+        return float(side), (bool(start_ok), bool(goal_ok))
+    st = robot.state(np.vstack([a[:3], b[:3]]), np.vstack([a[3:], b[3:]]))
+    f, det = robot.dexterity_and_det_from_state(st)
+    side = float(np.where(st.feasible[0] & (f[0] > 0), np.sign(det[0]), 0.0))
+    ok = st.feasible & (f >= min_dexterity) & (f > 0.0)
+    if side != 0.0:
+        ok &= det * side > 0.0
+    return side, (bool(ok[0]), bool(ok[1]))
 
 
 def _unsafe_ends(robot: Robot, p0, l0, p1, l1, side: float, ends: np.ndarray) -> str:
@@ -231,8 +295,8 @@ def _unsafe_ends(robot: Robot, p0, l0, p1, l1, side: float, ends: np.ndarray) ->
 def _straight_lines(robot: Robot, edges: _Edges, a: np.ndarray, b: np.ndarray):
     """The first safe straight line a ↦ b of three orders: ((name, samples (m, 6)) or None, why each failed)."""
     p0, l0, p1, l1 = a[:3], a[3:], b[:3], b[3:]
-    corners = {"together": [a, b], "actuators first": [a, np.r_[p0, l1], b],
-               "platform first": [a, np.r_[p1, l0], b]}
+    corners = {"together": [a, b], "actuators first": [a, np.concatenate([p0, l1]), b],
+               "platform first": [a, np.concatenate([p1, l0]), b]}
     worst = []
     for name, vertices in corners.items():
         least = _MIN_SEGMENTS if len(vertices) == 2 else 1
@@ -260,26 +324,26 @@ def _why(robot: Robot, c: np.ndarray, side: float, min_dexterity: float) -> str:
     return f"dexterity {f[0]:.4f}"
 
 
-def _box(robot: Robot, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Sampling box (lo, hi) (6,) of the RRT: workspace, φ around the ends, strokes of the free λ."""
+def _box(robot: Robot, a: np.ndarray, b: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """Sampling box (lo, hi) (6,) of the RRT: workspace, φ around the ends, strokes of the free λ (margin inside)."""
     cfg = robot.config
     (x0, x1), (y0, y1) = cfg.workspace
     lo = np.r_[x0, y0, min(a[2], b[2]) - _PHI_MARGIN, np.minimum(a[3:], b[3:])]
     hi = np.r_[x1, y1, max(a[2], b[2]) + _PHI_MARGIN, np.maximum(a[3:], b[3:])]
     for i in robot.free_actuators:
-        lo[3 + i], hi[3 + i] = cfg.stroke_min[i], cfg.stroke_max[i]
+        lo[3 + i], hi[3 + i] = cfg.stroke_min[i] + margin, cfg.stroke_max[i] - margin
     return lo, hi
 
 
 def _rrt_connect(robot: Robot, edges: _Edges, a: np.ndarray, b: np.ndarray, rng: np.random.Generator,
-                 deadline: float, max_iterations: int | None) -> tuple[list[np.ndarray] | None, int]:
+                 deadline: float, max_iterations: int | None, margin: float) -> tuple[list[np.ndarray] | None, int]:
     """RRT-Connect from a to b: (vertices of a safe polyline a ↦ b, or None; configurations in the trees).
 
     Each iteration extends one tree a step towards a random configuration (up to its last safe
     sample), then connects the other tree to the new node along one straight segment (up to its last
     safe sample); then the trees swap roles.
     """
-    lo, hi = _box(robot, a, b)
+    lo, hi = _box(robot, a, b, margin)
     w = edges.weights
     trees = [_Tree(a, w), _Tree(b, w)]
     iteration = 0
@@ -329,30 +393,6 @@ def _shortcut(edges: _Edges, path: list[np.ndarray], deadline: float) -> list[np
     return out
 
 
-# -- the compiled edge check ---------------------------------------------------------------------------------
-@compiled_function
-def _segment_prefix(a, b, n, geo, side, floor):
-    """Leading samples a + (b - a)·k/n, k = 0..n, of a segment in (x, y, φ, λ₁, λ₂, λ₃) that are safe.
-
-    Safe: feasible, on the side ``side`` of det A (when not 0) and criterion ≥ ``floor`` and > 0, as
-    :meth:`_Edges.safe`. Returns the count of safe samples before the first unsafe one (n + 1: all).
-    """
-    inv = 1.0 / n
-    ch = geo.chains
-    for k in range(n + 1):
-        t = k * inv
-        x = a[0] + t * (b[0] - a[0])
-        y = a[1] + t * (b[1] - a[1])
-        phi = a[2] + t * (b[2] - a[2])
-        lam = (a[3] + t * (b[3] - a[3]), a[4] + t * (b[4] - a[4]), a[5] + t * (b[5] - a[5]))
-        c, s = math.cos(phi), math.sin(phi)
-        pt = (platform_joint(ch[0], x, y, c, s), platform_joint(ch[1], x, y, c, s), platform_joint(ch[2], x, y, c, s))
-        f = objective(lam, pt, geo, side)
-        if not (f >= floor and f > 0.0):
-            return k
-    return n + 1
-
-
 def warm_up() -> None:
-    """Compile (first start) or load from the cache the edge check's kernel."""
-    _segment_prefix(np.zeros(6), np.ones(6), 2, warm_up_geometry(), 0.0, 0.0)
+    """Compile (first start) or load from the cache the edge check's kernels."""
+    reconfiguration_compiled.warm_up()

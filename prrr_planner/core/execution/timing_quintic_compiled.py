@@ -145,6 +145,9 @@ def segment_peaks(times, q, vel, acc):
     for i in range(n - 1):
         T = times[i + 1] - times[i]
         for j in range(m):
+            if q[i + 1, j] - q[i, j] == 0.0 and vel[i, j] == 0.0 and vel[i + 1, j] == 0.0 and acc[i, j] == 0.0 \
+                    and acc[i + 1, j] == 0.0:
+                continue                 # a joint at rest on the segment (a locked rail): every peak is +0 below
             V0, V1 = vel[i, j] * T, vel[i + 1, j] * T
             A0, A1 = acc[i, j] * T * T, acc[i + 1, j] * T * T
             d = q[i + 1, j] - q[i, j]
@@ -182,4 +185,18 @@ def segment_peaks(times, q, vel, acc):
             out[0, i, j] = vp / T
             out[1, i, j] = ap / (T * T)
             out[2, i, j] = jp / (T * T * T)
+    return out
+
+
+@jit
+def peak_maxima(times, q, vel, acc):
+    """The largest of :func:`segment_peaks` over the segments, (3, 6): ``segment_peaks(...).max(axis=1)`` (NaN wins)."""
+    peaks = segment_peaks(times, q, vel, acc)
+    out = peaks[:, 0, :].copy()
+    for r in range(3):
+        for i in range(1, peaks.shape[1]):
+            for j in range(peaks.shape[2]):
+                v = peaks[r, i, j]
+                if v > out[r, j] or v != v:
+                    out[r, j] = v
     return out

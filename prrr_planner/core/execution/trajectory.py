@@ -4,7 +4,9 @@ The redundant actuators move to q_r while the platform goes from where it is to 
 pose (the paper's selective discrete strategy: λ is locked during the path). The reconfiguration is
 checked for reachability, the side of the type-two singularities and minimum dexterity at every
 sample; three straight orders of motion are tried (together, actuators first, platform first), then
-a search (core/execution/reconfiguration.py) within a time budget. Joint order is
+a search (core/execution/reconfiguration.py) within a time budget, turning the short way, then the same
+turning the long way round. With numba the timing of both parts is one compiled call
+(:mod:`.timed_motion_compiled`), the numpy form below its reference. Joint order is
 (λ_1, λ_2, λ_3, θ_1, θ_2, θ_3), the order of ``RobotConfig.joint_names``.
 """
 
@@ -165,7 +167,10 @@ class TrajectoryResult:
 def _unwrap_from(theta: np.ndarray, start: np.ndarray) -> np.ndarray:
     """θ (T, 3) made continuous along the rows, with its first row the closest to ``start``."""
     first = start + wrap_angle(theta[0] - start)
-    return np.unwrap(np.vstack([first, theta]), axis=0)[1:]
+    p = np.vstack([first, theta])
+    if np.all(np.abs(np.diff(p, axis=0)) < np.pi):     # np.unwrap's result where no step needs a correction
+        return p[1:] + 0.0
+    return np.unwrap(p, axis=0)[1:]
 
 
 def pieces_at_corners(c: np.ndarray, corner: float = CORNER_COS) -> list[slice]:
@@ -234,13 +239,9 @@ def waypoint_poses(robot: Robot, positions: np.ndarray, source: np.ndarray, pose
         return out
     if jit.use_compiled(compiled):
         from ..kinematics.geometry import kernel_geometry
-        from .motion_check_compiled import _assemble_kernel
-        geo, q = kernel_geometry(robot), np.ascontiguousarray(positions, dtype=np.float64)
-        runs = np.split(missing, np.flatnonzero(np.diff(missing) > 1) + 1)
-        for run in runs:
-            x0 = out[run[0] - 1] if run[0] > 0 else poses[0]
-            _assemble_kernel(q[run[0]:run[-1] + 1], float(x0[0]), float(x0[1]), float(x0[2]), geo,
-                             out[run[0]:run[-1] + 1])
+        from .timed_motion_compiled import inserted_poses
+        inserted_poses(np.ascontiguousarray(positions, dtype=np.float64), out, missing,
+                       np.ascontiguousarray(poses[0], dtype=np.float64), kernel_geometry(robot))
         return out
     before = np.maximum.accumulate(np.where(known, np.arange(len(known)), 0))[missing]
     guess = np.where(known[before][:, None], out[before], poses[0])
@@ -250,7 +251,8 @@ def waypoint_poses(robot: Robot, positions: np.ndarray, source: np.ndarray, pose
 
 
 def build_trajectory(robot: Robot, plan, start, settings: MotionSettings, *, limits: JointLimits,
-                     min_dexterity: float, spacing: float = 0.005, compiled: bool | None = None) -> TrajectoryResult:
+                     min_dexterity: float, spacing: float = 0.005, compiled: bool | None = None,
+                     stroke_margin: float = 0.0) -> TrajectoryResult:
     """Stop (if moving), reconfiguration, path: all six joints, timed as fast as ``limits`` allow.
 
     Parameters
@@ -267,6 +269,7 @@ def build_trajectory(robot: Robot, plan, start, settings: MotionSettings, *, lim
     spacing : largest step between reconfiguration samples, m.
     compiled : the compiled kernels (reconfiguration edges, timing) or the numpy reference (None: when
         numba is available).
+    stroke_margin : the reconfiguration's search keeps the free λ this far inside their strokes, m.
 
     Each part (the reconfiguration, the path) is timed from rest to rest and split at corners
     (:func:`pieces_at_corners`); the waypoints carry positions, velocities and accelerations, so the
@@ -283,12 +286,12 @@ def build_trajectory(robot: Robot, plan, start, settings: MotionSettings, *, lim
         rest_pose, rest_joints = stop.poses[-1], stop.positions[-1]
     reconf = search(robot, rest_pose, rest_joints[:3], path_poses[0], lam, spacing=spacing,
                     min_dexterity=min_dexterity, time_budget=settings.reconfiguration_budget, rng=settings.seed,
-                    **({} if compiled is None else {"compiled": compiled}))
+                    stroke_margin=stroke_margin, **({} if compiled is None else {"compiled": compiled}))
     if not reconf.success:
         return TrajectoryResult(None, reconf.message, reconf)
-    poses = np.vstack([reconf.poses, path_poses[1:]])
+    poses = np.vstack([reconf.poses, _whole_turns_on(path_poses[1:], reconf.poses[-1, 2] - path_poses[0, 2])])
     lams = np.vstack([reconf.lambdas, np.broadcast_to(lam, (len(path_poses) - 1, 3))])
-    theta, ok = robot.ik_from_state(robot.state(poses, lams))
+    theta, ok = _waypoint_joints(robot, poses, lams, compiled)
     if not ok.all():
         i = int(np.argmax(~ok))
         return TrajectoryResult(None, f"waypoint {i} at ({poses[i, 0]:.3f}, {poses[i, 1]:.3f}) m is unreachable",
@@ -317,6 +320,28 @@ def build_trajectory(robot: Robot, plan, start, settings: MotionSettings, *, lim
                             f"{how}reconfiguration ({reconf.message}) then the path", reconf)
 
 
+def _waypoint_joints(robot: Robot, poses: np.ndarray, lams: np.ndarray, compiled) -> tuple[np.ndarray, np.ndarray]:
+    """θ (N, 3) of the waypoints (NaN where unreachable) and whether each is reachable (N,), by IK."""
+    if jit.use_compiled(compiled):
+        from ..kinematics.compiled import inverse_kinematics_rows
+        from ..kinematics.geometry import kernel_geometry
+        c = np.ascontiguousarray
+        return inverse_kinematics_rows(c(poses, dtype=np.float64), c(lams, dtype=np.float64), kernel_geometry(robot))
+    ik = robot.ik_from_state(robot.state(poses, lams))
+    return ik.theta, ik.feasible
+
+
+def _whole_turns_on(poses: np.ndarray, offset: float) -> np.ndarray:
+    """``poses`` (n, 3) with φ shifted by the whole turns (2π) in ``offset`` [rad].
+
+    A reconfiguration that turned the long way ends at the path start's φ ± 2π; the path goes on from there.
+    """
+    turns = round(offset / (2.0 * np.pi))
+    if turns == 0:
+        return poses
+    return poses + [0.0, 0.0, 2.0 * np.pi * turns]
+
+
 def _outside_limits(robot: Robot, positions: np.ndarray) -> str:
     lower, upper = robot.config.joint_limits()
     outside = (positions < lower) | (positions > upper)
@@ -334,10 +359,17 @@ def _timed_motion(robot: Robot, poses, positions, k: int, limits: JointLimits, s
     Waypoints 0..k are the reconfiguration (the rails at most ``reconfiguration_speed``), k.. the path.
     """
     L = robot.config.characteristic_length
+    reconf_limits = _capped(limits, settings.reconfiguration_speed)
+    if jit.use_compiled(compiled):         # the usual case in one compiled call; None where numpy goes another way
+        from .timed_motion_compiled import timed_motion
+        fast = timed_motion(poses, positions, k, L, _limit_triple(reconf_limits), _limit_triple(limits),
+                            settings.cartesian_speed, CORNER_COS)
+        if fast is not None:
+            times, q, v, a, src, n_reconf = fast
+            return times, q, v, a, waypoint_poses(robot, q, src, poses, compiled), n_reconf
     c = np.hstack([poses[:, :2], L * poses[:, 2:3], positions[:, :3]])
     parts = []
-    for sel, lim in ((np.arange(0, k + 1), _capped(limits, settings.reconfiguration_speed)),
-                     (np.arange(k, len(poses)), limits)):
+    for sel, lim in ((np.arange(0, k + 1), reconf_limits), (np.arange(k, len(poses)), limits)):
         moving = np.r_[True, np.any(np.diff(positions[sel], axis=0) != 0, axis=1)]
         sel = sel[moving]
         if len(sel) < 2:
@@ -358,6 +390,10 @@ def _timed_motion(robot: Robot, poses, positions, k: int, limits: JointLimits, s
     if len(parts) == 1:
         n_reconf = len(times) if parts[0][4][-1] == k else 1
     return times, q, v, a, waypoint_poses(robot, q, src, poses, compiled), n_reconf
+
+
+def _limit_triple(limits: JointLimits) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return limits.max_velocity, limits.max_acceleration, limits.max_jerk
 
 
 def _after_stop(stop, times, q, v, a, poses, n_reconf) -> tuple:
