@@ -112,7 +112,7 @@ def feed(inbox, traj, takeover, follows_new: bool, until_ms=400):
 def test_confirm_reads_the_verdict_from_the_joint_states(follows_new, expected):
     found = []
     inbox, tracker, watch, traj, handover, sent = setup(found)
-    feed(inbox, traj, handover.takeover_ns, follows_new)
+    feed(inbox, traj, handover.takeover_ns, follows_new, until_ms=700)    # past its end: it can no longer run
     assert watch.confirm(sent, handover, 1.0, lambda: False) is expected
     assert found[-1][1] is (Execution.TAKEN_OVER if follows_new else Execution.NOT_EXECUTED)
     assert tracker.sent is None
@@ -121,8 +121,12 @@ def test_confirm_reads_the_verdict_from_the_joint_states(follows_new, expected):
 def test_a_refusal_heard_on_diagnostics_never_makes_ok_by_itself_and_an_accepting_one_never_either():
     found = []
     inbox, tracker, watch, traj, handover, sent = setup(found)
-    feed(inbox, traj, handover.takeover_ns, False)          # the robot stays: whatever anyone says
-    assert watch.confirm(sent, handover, 1.0, lambda: False) is Verdict.NOT_EXECUTED
+    feed(inbox, traj, handover.takeover_ns, False, until_ms=300)   # the robot stays: whatever anyone says
+    assert watch.confirm(sent, handover, 0.2, lambda: False) is None          # it may still arrive and run
+    found = []
+    inbox, tracker, watch, traj, handover, sent = setup(found)
+    feed(inbox, traj, handover.takeover_ns, False, until_ms=300)
+    assert watch.confirm(sent, handover, 1.0, lambda: True) is Verdict.NOT_EXECUTED   # refused, and it stays
     found = []
     inbox, tracker, watch, traj, handover, sent = setup(found)
     feed(inbox, traj, handover.takeover_ns, True)
@@ -166,3 +170,16 @@ def test_readings_within_a_window_before_the_newest_are_the_only_ones_decoded():
     assert [r.stamp_ns for r in got] == [T0 + k * 50 * MS for k in (7, 8, 9)]
     assert inbox.readings(0.3)[0].stamp_ns == T0 + 200 * MS                 # max_age alone
     assert inbox.foreign == 0 and sum(e.decoded for e in inbox._entries) == 6
+
+
+def test_joint_states_after_a_stalled_cycle_tell_nothing_until_the_lag_has_passed():
+    """After SIGCONT the first readings still hold the old command: they must not decide (issue 15, 10)."""
+    found = []
+    inbox, tracker, watch, traj, handover, sent = setup(found)
+    takeover = handover.takeover_ns
+    inbox.put(state_bytes(takeover - 500 * MS, HOME))                  # the last reading before the stall
+    for ms in (100, 110):                                              # stale positions, fresh stamps
+        inbox.put(state_bytes(takeover + ms * MS, HOME + 0.05))
+    for ms in range(140, 400, 10):                                     # then it runs the new motion
+        inbox.put(state_bytes(takeover + ms * MS, traj.sample(ms * 1e-3).positions[0]))
+    assert watch.confirm(sent, handover, 1.0, lambda: False) is Verdict.TAKEN_OVER

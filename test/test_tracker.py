@@ -243,7 +243,9 @@ def test_the_verdict_waits_until_the_motions_part_then_tells_them_apart():
     t = start + 300 * MS
     on_new = traj.sample(0.3).positions[0]
     assert tracker.verdict(JointReading(t, on_new, None)) is Verdict.TAKEN_OVER
-    assert tracker.verdict(JointReading(t, home, None)) is Verdict.NOT_EXECUTED
+    assert tracker.verdict(JointReading(t, home, None)) is None                     # it may still arrive late
+    assert tracker.verdict(JointReading(t, home, None), refused=True) is Verdict.NOT_EXECUTED
+    assert tracker.verdict(JointReading(start + 600 * MS, home, None)) is Verdict.NOT_EXECUTED   # its end passed
     assert tracker.verdict(JointReading(t, on_new + 0.05, None)) is Verdict.DEVIATED
     tracker.roll_back(unanswered=True)
     assert tracker.unconfirmed_runs(JointReading(t, on_new, None))

@@ -20,6 +20,7 @@ from prrr_planner.core.execution.tracker import JointReading, Tracker, Verdict
 from prrr_planner.nodes.protocol import Execution
 
 SETTLE_NS = 250_000_000       # joint states that agree with both motions this long after the take-over settle it
+GAP_NS = 30_000_000           # a joint state this long after the one before follows a stalled controller cycle
 
 
 @dataclass(frozen=True)
@@ -59,18 +60,30 @@ class ExecutionWatch:
         settle nothing before the new motion's end.
         """
         self.running = None
-        stamp = handover.takeover_ns + self.tracker.check.lag_ns
+        lag = self.tracker.check.lag_ns
+        stamp = handover.takeover_ns + lag
         deadline = time.monotonic() + wait_s
+        before = self.inbox.newest(before_ns=stamp)
+        previous = None if before is None else before.stamp_ns
+        trusted_from = 0
         while True:
             reading = self.inbox.reading_at_or_after(stamp, max(deadline - time.monotonic(), 0.0))
             if reading is None:
                 verdict = None
                 break
-            settle = None if heard_refusal() else handover.takeover_ns + SETTLE_NS + self.tracker.check.lag_ns
-            verdict = self.tracker.verdict(reading, settle)
+            # After a stalled cycle the hardware still holds the old command and the trajectory may not have
+            # reached the controller yet: such joint states (and those within the lag after) tell nothing.
+            if previous is not None and reading.stamp_ns - previous > GAP_NS:
+                trusted_from = reading.stamp_ns + lag
+            previous = reading.stamp_ns
+            stamp = reading.stamp_ns + 1
+            if reading.stamp_ns < trusted_from:
+                continue
+            refused = heard_refusal()
+            settle = None if refused else handover.takeover_ns + SETTLE_NS + lag
+            verdict = self.tracker.verdict(reading, settle, refused)
             if verdict is not None:
                 break
-            stamp = reading.stamp_ns + 1
         self._conclude(sent, verdict)
         return verdict
 

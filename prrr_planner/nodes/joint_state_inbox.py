@@ -141,14 +141,14 @@ class JointStateInbox:
         self._wait(arrived, timeout)
         return found[0] if found else None
 
-    def newest(self) -> JointReading | None:
-        """The newest of this robot's joint states (None if none)."""
+    def newest(self, before_ns: int | None = None) -> JointReading | None:
+        """The newest of this robot's joint states (stamped before ``before_ns`` if given; None if none)."""
         self._pull()
         with self.cond:
             entries = list(self._entries)
         for entry in reversed(entries):
             reading = self._decode(entry)
-            if reading is not None:
+            if reading is not None and (before_ns is None or reading.stamp_ns < before_ns):
                 return reading
         return None
 

@@ -42,7 +42,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from prrr_planner.core.execution.handover import HandOver, hand_over
+from prrr_planner.core.execution.handover import HandOver, continuation, hand_over
 from prrr_planner.core.execution.tracker import JointReading, StateUnknown, Tracker, Verdict
 from prrr_planner.core.kinematics.robot import Robot
 from prrr_planner.core.maps.map_file import load_map
@@ -376,9 +376,12 @@ class PlannerNode(Node):
         key = protocol.ns_key(handover.stamp_ns)
         wait_s = (handover.takeover_ns - self._now_ns()) * 1e-9 + settings.confirm_timeout
         sent = Watched(job.seq, key, handover.stamp_ns + round(handover.trajectory.duration * 1e9))
+        before = self.tracker.sent.before
         verdict = self.watch.confirm(sent, handover, wait_s, lambda: self._refusal(key) is not None)
         if verdict is Verdict.TAKEN_OVER:
             return
+        if verdict is None:
+            self._withdraw(before, settings)
         refusal = self._refusal(key)
         said = f"; the controller said it refused it: {refusal}" if refusal else ""
         if verdict is Verdict.NOT_EXECUTED:
@@ -387,8 +390,24 @@ class PlannerNode(Node):
         if verdict is Verdict.DEVIATED:
             raise _Refusal(f"after the take-over the joint states follow neither the new motion nor the one before "
                            f"it (beyond state_tolerance){said}", plan)
-        raise _Refusal(f"no joint states after the trajectory's take-over within confirm_timeout_s "
-                       f"({settings.confirm_timeout:g} s): is the controller running?{said}", plan)
+        raise _Refusal(f"no joint states told within confirm_timeout_s ({settings.confirm_timeout:g} s) whether the "
+                       f"trajectory was taken over (is the controller running?); withdrawn: the motion before it was "
+                       f"sent again{said}", plan)
+
+    def _withdraw(self, before, settings: PlannerNodeSettings) -> None:
+        """Send the motion without the trajectory given up on again (its continuation to its end, stamped now).
+
+        A controller that receives both takes the newer, so the one given up on never runs after it.
+        """
+        now = self._now_ns()
+        sample = before.sample(now)
+        end = now + settings.takeover_lead_ns
+        if sample.segment is not None and not sample.finished:
+            end = max(end, sample.segment.start_ns + round(sample.segment.trajectory.duration * 1e9))
+        head = continuation(self.robot, before, now - settings.max_clock_offset_ns, end, self.tracker.hold_pose)
+        self.pub_trajectory.publish(encode_joint_trajectory(
+            self.robot.config.joint_names, head.times, head.positions, head.velocities, settings.frame_id,
+            stamp=divmod(now - settings.max_clock_offset_ns, protocol.NS_PER_S), accelerations=head.accelerations))
 
     def _refusal(self, key: str) -> str | None:
         """The controller's refusal of the trajectory stamped ``key``, if it said one (evidence only)."""

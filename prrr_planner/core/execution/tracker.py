@@ -158,13 +158,15 @@ class Tracker:
         self._sent = _Sent(self._timeline.copy(), int(stamp_ns), int(takeover_ns), trajectory)
         self._timeline.switch(stamp_ns, trajectory)
 
-    def verdict(self, reading: JointReading, settle_ns: int | None = None) -> Verdict | None:
+    def verdict(self, reading: JointReading, settle_ns: int | None = None, refused: bool = False) -> Verdict | None:
         """What ``reading`` says of the trajectory sent, or None while it cannot tell yet.
 
         Only a reading at least the lag after the take-over counts. One that agrees with both motions
         (they have not parted yet) tells nothing, unless it is stamped at or after ``settle_ns`` (or the
         lag after the new motion's end): then the robot has done what it was sent, within the
-        tolerance, so far.
+        tolerance, so far. One on the motion without it proves it not executed only if the controller
+        ``refused`` it or its end has passed: until then it may still arrive late and run (a controller
+        enters a late trajectory mid-way).
         """
         sent = self._pending()
         if reading.stamp_ns < sent.takeover_ns + self.check.lag_ns:
@@ -172,11 +174,11 @@ class Tracker:
         new, old = self.agrees(self._timeline, reading), self.agrees(sent.before, reading)
         if new and not old:
             return Verdict.TAKEN_OVER
+        end = sent.end_ns + self.check.lag_ns
         if old and not new:
-            return Verdict.NOT_EXECUTED
+            return Verdict.NOT_EXECUTED if refused or reading.stamp_ns >= end else None
         if not new:
             return Verdict.DEVIATED
-        end = sent.end_ns + self.check.lag_ns
         settle = end if settle_ns is None else min(settle_ns, end)
         return Verdict.TAKEN_OVER if reading.stamp_ns >= settle else None
 
