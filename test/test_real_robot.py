@@ -178,12 +178,6 @@ def test_a_clock_offset_is_refused_beyond_max_clock_offset(domain_id, tmp_path, 
             _all_executed(robot.check(), 1)
 
 
-STALL_OPEN = ("issue 15 item 4, open: after SIGCONT the planner judges the path sent during the stall from the first "
-              "joint state (stale positions, fresh stamp) and reports it an error, then JTC gets the queued "
-              "trajectory and runs it (runs_after_all): an error path that moves the robot")
-
-
-@pytest.mark.xfail(strict=False, reason=STALL_OPEN)
 def test_a_controller_stalled_mid_motion(domain_id, tmp_path):
     """SIGSTOP 1.5 s mid-motion, a path meanwhile, SIGCONT, a path after: no ok path off its motion, none moved."""
     with _robot(domain_id, tmp_path, controller_parameters("ideal")) as run:
