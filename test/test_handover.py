@@ -14,7 +14,7 @@ import pytest
 from conftest import ROBOT_YAML, ROOT
 from independent import independent_fk
 
-from prrr_planner.core.execution.handover import continuation, hand_over
+from prrr_planner.core.execution.handover import continuation, hand_over, withdrawal
 from prrr_planner.core.execution.hardware import ControlLoop, Hardware, HardwareConfig
 from prrr_planner.core.execution.jtc import JointTrajectory as Message
 from prrr_planner.core.execution.jtc import JointTrajectoryController, JtcParams
@@ -189,3 +189,26 @@ def test_the_continuation_holds_the_running_waypoints_and_exact_ends(planner, sc
     np.testing.assert_array_equal(b.handover.trajectory.positions[len(head.times) - 1], b.motion.positions[0])
     with pytest.raises(ValueError, match="does not begin"):
         hand_over(planner.robot, b.before, b.handover.stamp_ns, b.handover.takeover_ns + 37 * MS, b.motion)
+
+
+def test_a_withdrawal_is_the_motion_before_to_its_end_and_the_jtc_runs_it_instead(planner, scenario):
+    """Item 4: a trajectory given up on never runs after its withdrawal, whichever arrives in the same cycle."""
+    _, sent = scenario
+    b = sent[1]
+    names = planner.robot.config.joint_names
+    now = b.published + 50 * MS
+    w = withdrawal(planner.robot, b.before, now - EARLY, now, now + LEAD)
+    end_a = sent[0].handover.stamp_ns + round(sent[0].handover.trajectory.duration * 1e9)
+    assert (now - EARLY) + round(w.times[-1] * 1e9) == end_a                # to the end of the running motion
+    np.testing.assert_array_equal(w.velocities[-1], np.zeros(6))          # ends at rest: JTC accepts it
+    withdrawn = Message(names, now - EARLY, [TrajectoryPoint(round(w.times[i] * 1e9), w.positions[i], w.velocities[i],
+                                                             w.accelerations[i]) for i in range(len(w.times))])
+    start = T0 - 300 * MS
+    jtc = JointTrajectoryController(JtcParams(joints=names))
+    loop = ControlLoop(jtc, Hardware(HardwareConfig("ideal"), names, RobotState.at_rest(planner.robot).joints, start),
+                       start, PERIOD)
+    end = end_a + 300 * MS
+    rec = loop.run(end, [(sent[0].published + MS, message(names, sent[0].handover)),
+                         (now + 2 * MS, message(names, b.handover)), (now + 2 * MS, withdrawn)])
+    assert not [line for line in jtc.log if line.level == "ERROR"]
+    assert np.abs(rec.positions - planned_at(b.before, rec.times_ns)).max() <= 1e-6    # path B never ran

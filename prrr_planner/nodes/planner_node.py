@@ -42,7 +42,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from prrr_planner.core.execution.handover import HandOver, continuation, hand_over
+from prrr_planner.core.execution.handover import HandOver, hand_over, withdrawal
 from prrr_planner.core.execution.tracker import JointReading, StateUnknown, Tracker, Verdict
 from prrr_planner.core.kinematics.robot import Robot
 from prrr_planner.core.maps.map_file import load_map
@@ -400,11 +400,8 @@ class PlannerNode(Node):
         A controller that receives both takes the newer, so the one given up on never runs after it.
         """
         now = self._now_ns()
-        sample = before.sample(now)
-        end = now + settings.takeover_lead_ns
-        if sample.segment is not None and not sample.finished:
-            end = max(end, sample.segment.start_ns + round(sample.segment.trajectory.duration * 1e9))
-        head = continuation(self.robot, before, now - settings.max_clock_offset_ns, end, self.tracker.hold_pose)
+        head = withdrawal(self.robot, before, now - settings.max_clock_offset_ns, now, now + settings.takeover_lead_ns,
+                          self.tracker.hold_pose)
         self.pub_trajectory.publish(encode_joint_trajectory(
             self.robot.config.joint_names, head.times, head.positions, head.velocities, settings.frame_id,
             stamp=divmod(now - settings.max_clock_offset_ns, protocol.NS_PER_S), accelerations=head.accelerations))

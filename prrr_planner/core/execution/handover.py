@@ -125,3 +125,17 @@ def hand_over(robot: Robot, timeline: Timeline, stamp_ns: int, takeover_ns: int,
                                  poses, n - 1 + motion.reconfiguration_points,
                                  motion.min_dexterity, accelerations)
     return HandOver(int(stamp_ns), int(takeover_ns), trajectory, n)
+
+
+def withdrawal(robot: Robot, before: Timeline, stamp_ns: int, now_ns: int, min_end_ns: int,
+               hold_pose=None) -> JointTrajectory:
+    """The motion ``before`` a trajectory given up on, to send again from ``stamp_ns`` (time 0 there).
+
+    It runs to the end of the segment running at ``now_ns`` (at rest there, as every trajectory ends), and
+    at least to ``min_end_ns``; a controller that receives it after the one given up on takes it instead.
+    """
+    sample = before.sample(now_ns)
+    end = int(min_end_ns)
+    if sample.segment is not None and not sample.finished:
+        end = max(end, sample.segment.start_ns + round(sample.segment.trajectory.duration * 1e9))
+    return continuation(robot, before, stamp_ns, end, hold_pose)
