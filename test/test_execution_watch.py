@@ -15,7 +15,7 @@ from prrr_planner.core.execution.tracker import JointReading, Tracker, Verdict
 from prrr_planner.core.execution.trajectory import JointTrajectory
 from prrr_planner.core.kinematics.robot import Robot
 from prrr_planner.nodes.cdr import encode_joint_state
-from prrr_planner.nodes.execution_watch import ExecutionWatch, Watched
+from prrr_planner.nodes.execution_watch import LATE, ExecutionWatch, Watched
 from prrr_planner.nodes.joint_state_inbox import JointStateInbox
 from prrr_planner.nodes.protocol import Execution
 
@@ -172,14 +172,25 @@ def test_readings_within_a_window_before_the_newest_are_the_only_ones_decoded():
     assert inbox.foreign == 0 and sum(e.decoded for e in inbox._entries) == 6
 
 
-def test_joint_states_after_a_stalled_cycle_tell_nothing_until_the_lag_has_passed():
-    """After SIGCONT the first readings still hold the old command: they must not decide (issue 15, 10)."""
+@pytest.mark.parametrize("stall_from_ms, expected", [(-500, LATE), (30, Verdict.TAKEN_OVER)])
+def test_joint_states_after_a_stalled_cycle_tell_nothing_until_the_lag_has_passed(stall_from_ms, expected):
+    """After SIGCONT the first readings still hold the old command: they must not decide (issue 15, 10).
+
+    A stall across the take-over makes the controller enter the trajectory mid-way: taken over late (an
+    error that runs); one after the take-over does not.
+    """
     found = []
     inbox, tracker, watch, traj, handover, sent = setup(found)
     takeover = handover.takeover_ns
-    inbox.put(state_bytes(takeover - 500 * MS, HOME))                  # the last reading before the stall
+    if stall_from_ms > 0:
+        for ms in range(0, stall_from_ms + 1, 10):
+            inbox.put(state_bytes(takeover + ms * MS, traj.sample(ms * 1e-3).positions[0]))
+    else:
+        inbox.put(state_bytes(takeover + stall_from_ms * MS, HOME))      # the last reading before the stall
     for ms in (100, 110):                                              # stale positions, fresh stamps
         inbox.put(state_bytes(takeover + ms * MS, HOME + 0.05))
     for ms in range(140, 400, 10):                                     # then it runs the new motion
         inbox.put(state_bytes(takeover + ms * MS, traj.sample(ms * 1e-3).positions[0]))
-    assert watch.confirm(sent, handover, 1.0, lambda: False) is Verdict.TAKEN_OVER
+    assert watch.confirm(sent, handover, 1.0, lambda: False) == expected
+    late = expected == LATE
+    assert (found[-1][1] is Execution.TAKEN_OVER_LATE) == late and tracker.sent is None

@@ -21,6 +21,7 @@ from prrr_planner.nodes.protocol import Execution
 
 SETTLE_NS = 250_000_000       # joint states that agree with both motions this long after the take-over settle it
 GAP_NS = 30_000_000           # a joint state this long after the one before follows a stalled controller cycle
+LATE = "late"                 # confirm(): taken over, but only after the controller stalled across the take-over
 
 
 @dataclass(frozen=True)
@@ -55,17 +56,19 @@ class ExecutionWatch:
                 heard_refusal: Callable[[], bool]) -> Verdict | None:
         """Wait (up to ``wait_s``) for joint states that tell what became of ``handover``; judge the tracker's sent one.
 
-        Returns the verdict (None: no joint states told within the wait). ``heard_refusal()`` says whether
-        the controller said it refused the trajectory: then joint states that agree with both motions
-        settle nothing before the new motion's end.
+        Returns the verdict (None: no joint states told within the wait), or :data:`LATE`: taken over
+        after the controller stalled across the take-over (it entered the trajectory mid-way).
+        ``heard_refusal()`` says whether the controller said it refused the trajectory: then joint states
+        that agree with both motions settle nothing before the new motion's end.
         """
         self.running = None
         lag = self.tracker.check.lag_ns
-        stamp = handover.takeover_ns + lag
+        judged_from = handover.takeover_ns + lag
         deadline = time.monotonic() + wait_s
-        before = self.inbox.newest(before_ns=stamp)
+        before = self.inbox.newest(before_ns=judged_from)
         previous = None if before is None else before.stamp_ns
-        trusted_from = 0
+        stamp = judged_from if previous is None else previous + 1      # every joint state from there, in order
+        trusted_from, spanned = 0, False
         while True:
             reading = self.inbox.reading_at_or_after(stamp, max(deadline - time.monotonic(), 0.0))
             if reading is None:
@@ -75,15 +78,24 @@ class ExecutionWatch:
             # reached the controller yet: such joint states (and those within the lag after) tell nothing.
             if previous is not None and reading.stamp_ns - previous > GAP_NS:
                 trusted_from = reading.stamp_ns + lag
+                spanned = spanned or previous < handover.takeover_ns <= reading.stamp_ns
             previous = reading.stamp_ns
             stamp = reading.stamp_ns + 1
-            if reading.stamp_ns < trusted_from:
+            if reading.stamp_ns < max(trusted_from, judged_from):
                 continue
             refused = heard_refusal()
             settle = None if refused else handover.takeover_ns + SETTLE_NS + lag
             verdict = self.tracker.verdict(reading, settle, refused)
             if verdict is not None:
                 break
+        if verdict is Verdict.TAKEN_OVER and spanned:
+            # The controller stood still across the take-over, so it entered the trajectory mid-way at its
+            # own clock: it runs, but not as checked from its start. An error, reported as executing.
+            self.tracker.commit()
+            self.running, self.unconfirmed = sent, None
+            self.report(sent.seq, Execution.TAKEN_OVER_LATE, "the controller stalled across its take-over and "
+                        "entered it mid-way; it runs", sent.stamp_key)
+            return LATE
         self._conclude(sent, verdict)
         return verdict
 

@@ -63,7 +63,7 @@ from prrr_planner.nodes.common import (
     warm_up_kernels,
 )
 from prrr_planner.nodes.conversions import MessageError, poses_from_path_arrays, yaw_from_quaternion
-from prrr_planner.nodes.execution_watch import ExecutionWatch, Watched
+from prrr_planner.nodes.execution_watch import LATE, ExecutionWatch, Watched
 from prrr_planner.nodes.joint_state_inbox import JointStateInbox
 from prrr_planner.nodes.markers import plan_markers
 from prrr_planner.nodes.on_demand import LATEST, ON_DEMAND, OnDemand, taker, unused
@@ -380,6 +380,10 @@ class PlannerNode(Node):
         verdict = self.watch.confirm(sent, handover, wait_s, lambda: self._refusal(key) is not None)
         if verdict is Verdict.TAKEN_OVER:
             return
+        if verdict == LATE:
+            raise _Refusal("the controller stalled across the trajectory's take-over (no joint states) and entered "
+                           "it mid-way: it runs, but not as checked from its start (reported as taken_over_late)",
+                           plan)
         if verdict is None:
             self._withdraw(before, settings)
         refusal = self._refusal(key)

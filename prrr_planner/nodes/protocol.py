@@ -57,10 +57,12 @@ class Execution(Enum):
     NOT_EXECUTED = "not_executed"        # they follow the motion before it
     UNCONFIRMED = "unconfirmed"          # no joint states after its take-over within confirm_timeout_s
     RUNS_AFTER_ALL = "runs_after_all"    # one reported as an error that the joint states now show running
+    TAKEN_OVER_LATE = "taken_over_late"  # the controller stalled across its take-over and entered it mid-way
 
     @property
     def level(self) -> str:
-        return {"taken_over": "ok", "done": "ok", "runs_after_all": "warn"}.get(self.value, "error")
+        return {"taken_over": "ok", "done": "ok", "runs_after_all": "warn",
+                "taken_over_late": "warn"}.get(self.value, "error")
 
 
 def status_name(node: str, what: str) -> str:

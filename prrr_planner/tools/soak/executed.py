@@ -78,6 +78,7 @@ class Linked:
     takeover_ns: int | None
     last_pose: np.ndarray | None
     streamed: bool
+    reported_running: bool = False      # the planner reported it running (taken_over_late, runs_after_all)
 
 
 def link_paths(rec, trajectories: dict[int, Commanded]) -> list[Linked]:
@@ -97,7 +98,9 @@ def link_paths(rec, trajectories: dict[int, Commanded]) -> list[Linked]:
         if stamp is None and takeover is not None:        # no execution status: the last one stamped before it
             earlier = [s for s in trajectories if s < takeover]
             stamp = max(earlier) if earlier else None
-        out.append(Linked(key, status, trajectories.get(stamp), takeover, rec.last_poses.get(key), key != rec.warm))
+        running = any(v.get("execution") in ("taken_over_late", "runs_after_all") for v in statuses)
+        out.append(Linked(key, status, trajectories.get(stamp), takeover, rec.last_poses.get(key), key != rec.warm,
+                          running))
     return out
 
 
@@ -125,9 +128,14 @@ def check_recording(rec, geometry, tol: Tolerances | None = None) -> dict:
     ok = sorted((p for p in links if p.status == "ok" and p.trajectory is not None),
                 key=lambda p: p.trajectory.stamp_ns)
     takeovers = np.array([_takeover(p) for p in ok], dtype=np.int64)
+    # An ok path is judged until the next trajectory that ran takes over: an ok one, or an error the planner
+    # reported running (taken over late after a stall; it ran from its stamp at the latest).
+    ran = np.sort(np.r_[takeovers, [p.trajectory.stamp_ns for p in links if p.status == "error" and p.reported_running
+                                    and p.trajectory is not None]]).astype(np.int64)
     failures, reasons, deviations, finals, on_time, late = [], Counter(), [], [], 0, 0
     for i, p in enumerate(ok):
-        until = int(takeovers[i + 1]) if i + 1 < len(ok) else None
+        later = ran[ran > takeovers[i]]
+        until = int(later[0]) if later.size else None
         result = check_ok_path(p.trajectory, states, geometry, p.last_pose, until, tol)
         if not p.streamed:
             continue
@@ -141,14 +149,16 @@ def check_recording(rec, geometry, tol: Tolerances | None = None) -> dict:
             late_cycle = result.gap_before_ns > tol.lag_ns + tol.lead_ns
             before_takeover = result.checked > 0 and result.worst_ns < int(takeovers[i])
             reasons.update(_reason_kinds(result.reason, late_cycle, before_takeover))
-    moved = []
+    moved, reported = [], 0
     errors = [p for p in links if p.status == "error" and p.trajectory is not None and p.streamed]
     for p in errors:
         later = takeovers[takeovers > p.trajectory.stamp_ns]
         result = check_error_path(p.trajectory, states, _expected_before(ok, p.trajectory.stamp_ns, states,
                                                                         geometry.joint_names),
                                   int(later[0]) if later.size else None, tol)
-        if result.moved:
+        if result.moved and p.reported_running:
+            reported += 1                   # an error the planner reported as executing: not a silent move
+        elif result.moved:
             moved.append((p.key, f"followed it at {result.moved_ns} ns, {result.deviation_from_expected:.3g} "
                                  "off the motion without it"))
     ok_streamed = sum(p.status == "ok" and p.streamed for p in links)
@@ -170,6 +180,7 @@ def check_recording(rec, geometry, tol: Tolerances | None = None) -> dict:
         "ok_p99_deviation": float(np.percentile(dev, 99)) if dev.size else None,
         "ran_to_end": len(finals), "final_pose_error_max": max(finals) if finals else None,
         "error_trajectories": len(errors), "error_paths_moved": len(moved), "error_moved_examples": moved[:EXAMPLES],
+        "error_paths_moved_reported_running": reported,
     }
 
 

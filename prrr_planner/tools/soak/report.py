@@ -64,7 +64,8 @@ def execution_lines(s: dict) -> list[str]:
     lines += [f"   ok not as planned x{n}: {kind}" for kind, n in e["ok_failures_by_kind"].items()]
     lines += [f"   e.g. path {key}: {why}" for key, why in e["ok_failure_examples"]]
     lines.append(f"error paths with a trajectory published: {e['error_trajectories']}, that moved the robot: "
-                 f"{e['error_paths_moved']}; trajectories without a path {e['trajectories_without_path']}, "
+                 f"{e['error_paths_moved']} (and {e.get('error_paths_moved_reported_running', 0)} the planner "
+                 f"reported running); trajectories without a path {e['trajectories_without_path']}, "
                  f"undecodable {e['trajectories_undecodable']}; joint states {e['joint_states_decoded']}")
     lines += [f"   moved: path {key}: {why}" for key, why in e["error_moved_examples"]]
     return lines
