@@ -130,8 +130,9 @@ def check_recording(rec, geometry, tol: Tolerances | None = None) -> dict:
     takeovers = np.array([_takeover(p) for p in ok], dtype=np.int64)
     # An ok path is judged until the next trajectory that ran takes over: an ok one, or an error the planner
     # reported running (taken over late after a stall; it ran from its stamp at the latest).
-    ran = np.sort(np.r_[takeovers, [p.trajectory.stamp_ns for p in links if p.status == "error" and p.reported_running
-                                    and p.trajectory is not None]]).astype(np.int64)
+    errors_ran = np.array([p.trajectory.stamp_ns for p in links if p.status == "error" and p.reported_running
+                           and p.trajectory is not None], dtype=np.int64)
+    ran = np.sort(np.concatenate([takeovers, errors_ran]))       # int64 throughout: ns stamps exceed float precision
     failures, reasons, deviations, finals, on_time, late = [], Counter(), [], [], 0, 0
     for i, p in enumerate(ok):
         later = ran[ran > takeovers[i]]
