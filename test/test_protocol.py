@@ -76,3 +76,12 @@ def test_outcomes_are_encoded_once_with_their_level():
                       "reason": "superseded by path 4"}
     assert [o.level for o in Outcome] == ["ok", "error", "warn", "warn"]
     assert Outcome(values["status"]) is Outcome.SUPERSEDED
+
+
+def test_answers_keep_the_newest_and_name_only_refusals():
+    answers = protocol.Answers(keep=2)
+    answers.put(protocol.Answer("1.000000000", False, None, "trajectory refused: x"))
+    answers.put(protocol.Answer("2.000000000", True, 5, "accepted"))
+    assert answers.refusal("1.000000000") == "trajectory refused: x" and answers.refusal("2.000000000") is None
+    answers.put(protocol.Answer("3.000000000", False, None, "trajectory refused: y"))
+    assert answers.refusal("1.000000000") is None                      # the oldest is dropped

@@ -146,3 +146,18 @@ class ExecutionWatch:
         """A new trajectory is being sent: the one running is no longer watched (it ends where the new one starts)."""
         self.running = None
 
+
+
+def refusal_reason(verdict, controller_refusal: str | None, confirm_timeout_s: float) -> str:
+    """The error text of a path whose trajectory was not seen taken over as sent (``verdict`` from :meth:`confirm`)."""
+    if verdict == LATE:
+        return ("the controller stalled across the trajectory's take-over (no joint states) and entered it mid-way: "
+                "it runs, but not as checked from its start (reported as taken_over_late)")
+    said = f"; the controller said it refused it: {controller_refusal}" if controller_refusal else ""
+    if verdict is Verdict.NOT_EXECUTED:
+        return f"the robot did not take the trajectory over (its joint states follow the motion before it){said}"
+    if verdict is Verdict.DEVIATED:
+        return ("after the take-over the joint states follow neither the new motion nor the one before it "
+                f"(beyond state_tolerance){said}")
+    return (f"no joint states told within confirm_timeout_s ({confirm_timeout_s:g} s) whether the trajectory was "
+            f"taken over (is the controller running?); withdrawn: the motion before it was sent again{said}")

@@ -163,3 +163,11 @@ class JointStateInbox:
             entries = list(self._entries)[-OFFSET_SAMPLES:]
         gaps = [e.received_ns - r.stamp_ns for e in entries if (r := self._decode(e)) is not None]
         return min(gaps) if gaps else None
+
+
+def clock_problem(offset_ns: int | None, max_offset_ns: int) -> str:
+    """'' if the clock offset (:meth:`JointStateInbox.clock_offset_ns`) is within ``max_offset_ns``, else what it is."""
+    if offset_ns is None or abs(offset_ns) <= max_offset_ns:
+        return ""
+    side = "behind" if offset_ns > 0 else "ahead of"
+    return f"the joint_states stamps are {abs(offset_ns) / 1e6:.1f} ms {side} the planner's clock"

@@ -9,10 +9,14 @@ rclpy's own (``Subscription.handle.take_message``, what the Jazzy executor calls
 
 from __future__ import annotations
 
+import numpy as np
+from geometry_msgs.msg import PoseStamped
 from rclpy.callback_groups import CallbackGroup
 from rclpy.exceptions import InvalidHandle
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 
+from prrr_planner.nodes.conversions import yaw_from_quaternion
 from prrr_planner.nodes.joint_state_inbox import KEPT
 
 ON_DEMAND = QoSProfile(depth=KEPT, reliability=ReliabilityPolicy.RELIABLE)   # the joint states' history
@@ -53,3 +57,24 @@ def taker(subscription):
         return got[0], int(got[1]["received_timestamp"])
 
     return take
+
+
+class LatestPose:
+    """The newest ``geometry_msgs/PoseStamped`` of an on-demand raw subscription, as (3,) x, y, yaw when asked."""
+
+    def __init__(self, subscription):
+        self._take = taker(subscription)
+        self._data: bytes | None = None
+
+    def __call__(self) -> np.ndarray | None:
+        """The last reported pose, or None (none yet, garbage from someone else, or not finite)."""
+        while (taken := self._take()) is not None:
+            self._data = taken[0]
+        if self._data is None:
+            return None
+        try:
+            msg = deserialize_message(self._data, PoseStamped)
+        except Exception:                         # someone else's garbage on the topic: no pose, not fatal
+            return None
+        pose = np.array([msg.pose.position.x, msg.pose.position.y, yaw_from_quaternion(msg.pose.orientation)])
+        return pose if np.all(np.isfinite(pose)) else None

@@ -37,7 +37,6 @@ from nav_msgs.msg import Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
@@ -62,11 +61,11 @@ from prrr_planner.nodes.common import (
     robot_id,
     warm_up_kernels,
 )
-from prrr_planner.nodes.conversions import MessageError, poses_from_path_arrays, yaw_from_quaternion
-from prrr_planner.nodes.execution_watch import LATE, ExecutionWatch, Watched
-from prrr_planner.nodes.joint_state_inbox import JointStateInbox
+from prrr_planner.nodes.conversions import MessageError, poses_from_path_arrays
+from prrr_planner.nodes.execution_watch import ExecutionWatch, Watched, refusal_reason
+from prrr_planner.nodes.joint_state_inbox import JointStateInbox, clock_problem
 from prrr_planner.nodes.markers import plan_markers
-from prrr_planner.nodes.on_demand import LATEST, ON_DEMAND, OnDemand, taker, unused
+from prrr_planner.nodes.on_demand import LATEST, ON_DEMAND, LatestPose, OnDemand, taker, unused
 from prrr_planner.nodes.path_outcome import PathJob, job_values, ok_figures, peak_shares, plan_figures
 from prrr_planner.nodes.planner_settings import (
     DECLARED,
@@ -80,7 +79,6 @@ from prrr_planner.nodes.spin import run
 from prrr_planner.resources import default_map, default_robot_yaml
 
 __all__ = ["PARAMETERS", "TOPICS", "PlannerNode", "StartupError", "main"]
-MAX_ANSWERS = 256             # controller answers kept (evidence for the outcome of the trajectory they answer)
 WATCH_PERIOD_S = 0.1          # how often an execution being watched is looked at while no path comes
 
 
@@ -123,7 +121,7 @@ class PlannerNode(Node):
         self.sub_pose = self.create_subscription(PoseStamped, f"{controller}/end_effector_pose", unused,
                                                  LATEST, raw=True, callback_group=on_demand)
         self.inbox = JointStateInbox(self.robot.config.joint_names, self._now_ns, taker(self.sub_joints))
-        self._take_pose = taker(self.sub_pose)
+        self.last_pose = LatestPose(self.sub_pose)
         self.watch = ExecutionWatch(self.tracker, self.inbox, self._report_execution)
         self.diagnostics = Diagnostics(self, robot_id(self, self.settings.robot_id))
         self.pub_actuators = self.create_publisher(JointState, "~/redundant_actuators", LATCHED)
@@ -133,12 +131,10 @@ class PlannerNode(Node):
         # The controller's answers to our trajectories (evidence for an outcome, never enough for ok).
         self._controller_status = protocol.status_name(f"{self.get_namespace().rstrip('/')}/{controller}",
                                                 protocol.EXECUTION_STATUS)
-        self._answers: dict[str, protocol.Answer] = {}
+        self._answers = protocol.Answers()       # evidence for the outcome of the trajectory they answer
         self.sub_answers = self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics,
                                                     DIAGNOSTICS)
 
-        self._state = threading.Condition()      # the controller's answers
-        self._pose_bytes = None                  # the last reported platform pose (CDR) taken, decoded when needed
         self._cond = threading.Condition()
         self._pending: list[PathJob] = []           # not yet planned, oldest first
         self._sequence = 0
@@ -194,20 +190,6 @@ class PlannerNode(Node):
                                                  coverer=self.planner.coverer)
 
     # -- inputs -----------------------------------------------------------------------------------
-    def _last_pose(self) -> np.ndarray | None:
-        """The controller's last reported platform pose (3,), or None (a start for FK at rest only)."""
-        while (taken := self._take_pose()) is not None:
-            self._pose_bytes = taken[0]
-        data = self._pose_bytes
-        if data is None:
-            return None
-        try:
-            msg = deserialize_message(data, PoseStamped)
-        except Exception:                         # someone else's garbage on the topic: no guess, not fatal
-            return None
-        pose = np.array([msg.pose.position.x, msg.pose.position.y, yaw_from_quaternion(msg.pose.orientation)])
-        return pose if np.all(np.isfinite(pose)) else None
-
     def _on_diagnostics(self, arr: DiagnosticArray) -> None:
         """Keep the controller's answers; a status named like one that is malformed is ignored (one warning)."""
         for st in arr.status:
@@ -218,11 +200,7 @@ class PlannerNode(Node):
                 self.get_logger().warning(f"ignoring a status named '{st.name}' that is no answer of the "
                                           f"controller: {answer.why}", throttle_duration_sec=10.0)
             elif answer is not None:
-                with self._state:
-                    self._answers[answer.trajectory_stamp] = answer
-                    while len(self._answers) > MAX_ANSWERS:
-                        self._answers.pop(next(iter(self._answers)))
-                    self._state.notify_all()
+                self._answers.put(answer)
 
     def _readings(self, settings: PlannerNodeSettings) -> list:
         """The recent joint states (oldest first; the newest with the last pose), fresh and on a known clock.
@@ -238,14 +216,12 @@ class PlannerNode(Node):
         if not readings:
             raise StateUnknown(f"no joint states on {self.sub_joints.topic_name} in the last "
                                f"{settings.max_state_age:g} s (max_state_age_s); is the controller running?")
-        offset = self.inbox.clock_offset_ns()
-        if offset is not None and abs(offset) > settings.max_clock_offset_ns:
-            side = "behind" if offset > 0 else "ahead of"
-            raise StateUnknown(f"the joint_states stamps are {abs(offset) / 1e6:.1f} ms {side} the planner's clock "
-                               f"(more than max_clock_offset_ms {settings.max_clock_offset * 1e3:g}): synchronize "
-                               "the clocks (or the joint states arrive that late)")
+        problem = clock_problem(self.inbox.clock_offset_ns(), settings.max_clock_offset_ns)
+        if problem:
+            raise StateUnknown(f"{problem} (more than max_clock_offset_ms {settings.max_clock_offset * 1e3:g}): "
+                               "synchronize the clocks (or the joint states arrive that late)")
         newest = readings[-1]
-        readings[-1] = JointReading(newest.stamp_ns, newest.positions, newest.velocities, self._last_pose())
+        readings[-1] = JointReading(newest.stamp_ns, newest.positions, newest.velocities, self.last_pose())
         return readings
 
     def _on_path(self, data: bytes) -> None:
@@ -361,15 +337,18 @@ class PlannerNode(Node):
         return plan, motion, handover
 
     def _publish(self, plan: Plan, handover: HandOver, settings: PlannerNodeSettings) -> None:
-        cfg, traj = self.robot.config, handover.trajectory
+        cfg = self.robot.config
         free = [cfg.prismatic_joints[i] for i in self.robot.free_actuators]
         # Encoded with numpy and published as CDR bytes: building rclpy message objects costs far more.
         self.pub_actuators.publish(encode_joint_state(free, plan.q_r, None, settings.frame_id,
                                                       self.get_clock().now().to_msg()))
-        self.pub_trajectory.publish(encode_joint_trajectory(cfg.joint_names, traj.times, traj.positions,
-                                                            traj.velocities, settings.frame_id,
-                                                            stamp=divmod(handover.stamp_ns, protocol.NS_PER_S),
-                                                            accelerations=traj.accelerations))
+        self._send(handover.trajectory, handover.stamp_ns, settings)
+
+    def _send(self, traj, stamp_ns: int, settings: PlannerNodeSettings) -> None:
+        """Publish ``traj`` (time 0 at ``stamp_ns``) to the controller as CDR bytes."""
+        self.pub_trajectory.publish(encode_joint_trajectory(
+            self.robot.config.joint_names, traj.times, traj.positions, traj.velocities, settings.frame_id,
+            stamp=divmod(stamp_ns, protocol.NS_PER_S), accelerations=traj.accelerations))
 
     def _confirm(self, job: PathJob, handover: HandOver, settings: PlannerNodeSettings, plan: Plan) -> None:
         """Ok only once the joint states show the robot on the new motion after its take-over (else _Refusal)."""
@@ -377,26 +356,12 @@ class PlannerNode(Node):
         wait_s = (handover.takeover_ns - self._now_ns()) * 1e-9 + settings.confirm_timeout
         sent = Watched(job.seq, key, handover.stamp_ns + round(handover.trajectory.duration * 1e9))
         before = self.tracker.sent.before
-        verdict = self.watch.confirm(sent, handover, wait_s, lambda: self._refusal(key) is not None)
+        verdict = self.watch.confirm(sent, handover, wait_s, lambda: self._answers.refusal(key) is not None)
         if verdict is Verdict.TAKEN_OVER:
             return
-        if verdict == LATE:
-            raise _Refusal("the controller stalled across the trajectory's take-over (no joint states) and entered "
-                           "it mid-way: it runs, but not as checked from its start (reported as taken_over_late)",
-                           plan)
         if verdict is None:
             self._withdraw(before, settings)
-        refusal = self._refusal(key)
-        said = f"; the controller said it refused it: {refusal}" if refusal else ""
-        if verdict is Verdict.NOT_EXECUTED:
-            raise _Refusal(f"the robot did not take the trajectory over (its joint states follow the motion before "
-                           f"it){said}", plan)
-        if verdict is Verdict.DEVIATED:
-            raise _Refusal(f"after the take-over the joint states follow neither the new motion nor the one before "
-                           f"it (beyond state_tolerance){said}", plan)
-        raise _Refusal(f"no joint states told within confirm_timeout_s ({settings.confirm_timeout:g} s) whether the "
-                       f"trajectory was taken over (is the controller running?); withdrawn: the motion before it was "
-                       f"sent again{said}", plan)
+        raise _Refusal(refusal_reason(verdict, self._answers.refusal(key), settings.confirm_timeout), plan)
 
     def _withdraw(self, before, settings: PlannerNodeSettings) -> None:
         """Send the motion without the trajectory given up on again (its continuation to its end, stamped now).
@@ -404,17 +369,9 @@ class PlannerNode(Node):
         A controller that receives both takes the newer, so the one given up on never runs after it.
         """
         now = self._now_ns()
-        head = withdrawal(self.robot, before, now - settings.max_clock_offset_ns, now, now + settings.takeover_lead_ns,
-                          self.tracker.hold_pose)
-        self.pub_trajectory.publish(encode_joint_trajectory(
-            self.robot.config.joint_names, head.times, head.positions, head.velocities, settings.frame_id,
-            stamp=divmod(now - settings.max_clock_offset_ns, protocol.NS_PER_S), accelerations=head.accelerations))
-
-    def _refusal(self, key: str) -> str | None:
-        """The controller's refusal of the trajectory stamped ``key``, if it said one (evidence only)."""
-        with self._state:
-            answer = self._answers.get(key)
-        return None if answer is None or answer.accepted else answer.message
+        stamp = now - settings.max_clock_offset_ns
+        self._send(withdrawal(self.robot, before, stamp, now, now + settings.takeover_lead_ns, self.tracker.hold_pose),
+                   stamp, settings)
 
     def _report_execution(self, seq: int, execution: protocol.Execution, message: str, stamp_key: str) -> None:
         """One finding of what the robot did with path ``seq``'s trajectory, on ``<node>: execution``."""
@@ -446,9 +403,9 @@ class PlannerNode(Node):
         if offset is not None:
             values["joint_states_behind_ms"] = f"{offset / 1e6:.1f}"    # clock offset + shortest delivery
         problems = self._setup.problems()
-        if offset is not None and abs(offset) > self.settings.max_clock_offset_ns:
-            problems["clock_offset"] = (f"joint_states stamps {abs(offset) / 1e6:.1f} ms "
-                                        f"{'behind' if offset > 0 else 'ahead of'} the planner's clock")
+        problem = clock_problem(offset, self.settings.max_clock_offset_ns)
+        if problem:
+            problems["clock_offset"] = problem
         values.update(problems)
         self.diagnostics.report(protocol.NODE_STATUS, "warn" if problems else "ok", state, values)
 

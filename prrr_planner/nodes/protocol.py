@@ -13,6 +13,7 @@ reader ignores it with a rate-limited warning). Pure Python: no ROS import, so i
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from enum import Enum
 
@@ -123,6 +124,25 @@ class Answer:
     accepted: bool
     takes_over_ns: int | None
     message: str
+
+
+class Answers:
+    """The controller's latest answers by trajectory stamp key, at most ``keep`` (thread-safe)."""
+
+    def __init__(self, keep: int = 256):
+        self._keep, self._lock, self._by_key = keep, threading.Lock(), {}
+
+    def put(self, answer: Answer) -> None:
+        with self._lock:
+            self._by_key[answer.trajectory_stamp] = answer
+            while len(self._by_key) > self._keep:
+                self._by_key.pop(next(iter(self._by_key)))
+
+    def refusal(self, key: str) -> str | None:
+        """The controller's refusal of the trajectory stamped ``key``, if it said one (evidence only)."""
+        with self._lock:
+            answer = self._by_key.get(key)
+        return None if answer is None or answer.accepted else answer.message
 
 
 @dataclass(frozen=True)
