@@ -15,6 +15,7 @@ from test_motion import at_home, elbow_flip
 from prrr_planner.core import jit
 from prrr_planner.core.execution import motion_check as mc
 from prrr_planner.core.execution import motion_check_compiled as mcc
+from prrr_planner.core.execution import motion_check_walk as walk
 from prrr_planner.core.execution.trajectory import JointTrajectory
 from prrr_planner.core.kinematics.robot import Robot
 from prrr_planner.core.motion import MotionSettings, RobotState
@@ -197,7 +198,8 @@ def test_short_and_moving_trajectories(planner):
 
 def test_kernels_release_the_gil(planner, trajectories):
     """Another Python thread keeps running while check_motion checks a long motion (the kernel is nogil)."""
-    assert mcc._check_kernel.targetoptions.get("nogil") is True
+    assert walk._check_kernel.targetoptions.get("nogil") is True
+    assert walk.chunk_samples.targetoptions.get("nogil") is True
     assert mcc._assemble_kernel.targetoptions.get("nogil") is True
     mc.warm_up()
     tr = max(trajectories, key=lambda t: len(t.times))
@@ -221,3 +223,38 @@ def test_kernels_release_the_gil(planner, trajectories):
     longest = max(b - a for a, b in zip(edges[:-1], edges[1:]))
     # Holding the GIL, the kernel would stop this thread for (nearly) the whole check in one gap.
     assert len(inside) > 100 and longest < 0.5 * (span["end"] - span["start"]), (len(inside), longest)
+
+
+def _refusal_args(robot, tr, min_dexterity):
+    rules = mc._rules(robot, 4, min_dexterity)
+    c = np.ascontiguousarray
+    return (c(tr.times), c(tr.positions), c(tr.velocities), c(tr.accelerations), 5, c(tr.poses),
+            mc.kernel_geometry(robot), rules)
+
+
+def test_check_in_halves_is_the_kernel(planner, trajectories, monkeypatch):
+    """Both halves at once give the sequential kernel's Refusal, field by field, also when both halves refuse."""
+    monkeypatch.setattr(walk, "HALVES_FROM", 2)
+    robot = planner.robot
+    rng = np.random.default_rng(17)
+    cases = []
+    for tr in trajectories:
+        cases += [(tr, 0.05), (tr, 0.6)]
+        n = len(tr.times)
+        for first, second in ((3, 1), (1, 3), (2, 2)):     # a kind of refusal in each half (1 FK, 2 limits, 3 none)
+            p = tr.positions.copy()
+            for kind, rows in ((first, slice(1, n // 3)), (second, slice(n // 2 + 1, n))):
+                if kind == 1:
+                    p[rows, 3 + int(rng.integers(3))] += 0.3          # a crank jumps: the chains do not close
+                elif kind == 2:
+                    p[rows, int(rng.integers(3))] = 10.0               # an actuator far off its stroke
+            cases.append((dataclasses.replace(tr, positions=p), 0.05))
+    codes = set()
+    for tr, min_dex in cases:
+        args = _refusal_args(robot, tr, min_dex)
+        got, expected = walk.check_in_halves(*args), walk._check_kernel(*args)
+        codes.add(expected.code)
+        assert len(got) == len(expected)
+        for a, b in zip(got, expected):
+            assert a == b or (a != a and b != b), (got, expected)
+    assert len(codes) >= 3, codes                          # safe, and refusals of several kinds

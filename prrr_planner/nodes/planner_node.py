@@ -360,18 +360,21 @@ class PlannerNode(Node):
         if verdict is Verdict.TAKEN_OVER:
             return
         if verdict is None:
-            self._withdraw(before, settings)
+            self._withdraw(before, sent.end_ns, settings)
         raise _Refusal(refusal_reason(verdict, self._answers.refusal(key), settings.confirm_timeout), plan)
 
-    def _withdraw(self, before, settings: PlannerNodeSettings) -> None:
+    def _withdraw(self, before, given_up_end_ns: int, settings: PlannerNodeSettings) -> None:
         """Send the motion without the trajectory given up on again (its continuation to its end, stamped now).
 
-        A controller that receives both takes the newer, so the one given up on never runs after it.
+        A controller that receives both takes the newer, so the one given up on never runs after it. The
+        withdrawal lasts (at rest at its end) as long as the one given up on would run: after a controller
+        stall both may arrive late, together (a reliable writer resends what a stopped reader missed), and
+        a JTC refuses a trajectory that ends before it arrives.
         """
         now = self._now_ns()
         stamp = now - settings.max_clock_offset_ns
-        self._send(withdrawal(self.robot, before, stamp, now, now + settings.takeover_lead_ns, self.tracker.hold_pose),
-                   stamp, settings)
+        end = max(now + settings.takeover_lead_ns, given_up_end_ns)
+        self._send(withdrawal(self.robot, before, stamp, now, end, self.tracker.hold_pose), stamp, settings)
 
     def _report_execution(self, seq: int, execution: protocol.Execution, message: str, stamp_key: str) -> None:
         """One finding of what the robot did with path ``seq``'s trajectory, on ``<node>: execution``."""

@@ -52,7 +52,14 @@ from .motion_check_compiled import (
     _UNREACHABLE,
     CheckRules,
     _assemble_kernel,
+)
+from .motion_check_walk import (
     _check_kernel,
+    bisect_rest,
+    check_in_halves,
+    chunk_refusal,
+    chunk_samples,
+    first_reference,
 )
 from .trajectory import JointTrajectory
 
@@ -325,7 +332,7 @@ def _check_motion_compiled(robot: Robot, trajectory: JointTrajectory, start_pose
     velocities = positions if degree == 1 else np.ascontiguousarray(trajectory.velocities, dtype=np.float64)
     accelerations = positions if degree < 5 else np.ascontiguousarray(trajectory.accelerations, dtype=np.float64)
     rules = _rules(robot, substeps, min_dexterity)
-    out = _check_kernel(times, positions, velocities, accelerations, degree, np.ascontiguousarray(waypoint_poses),
+    out = check_in_halves(times, positions, velocities, accelerations, degree, np.ascontiguousarray(waypoint_poses),
                         kernel_geometry(robot), rules)
     if out.code == 0:
         return MotionCheck(True, "", waypoint_poses, float(out.lowest), int(out.samples))
@@ -361,6 +368,12 @@ def warm_up() -> float:
     geo = warm_up_geometry()
     _assemble_kernel(q, 0.0, 0.0, 0.0, geo, np.full((2, 3), np.nan))
     rules = CheckRules(2, 2, 4, 0.0, BRANCH_TOLERANCE, _MODE_TOLERANCE, (-1.0,) * 6, (1.0,) * 6)
+    times, wp, dex = np.array([0.0, 1.0]), np.zeros((2, 3)), np.zeros(3)
     for degree in (1, 3, 5):
-        _check_kernel(np.array([0.0, 1.0]), q, q, q, degree, np.zeros((2, 3)), geo, rules)
+        _check_kernel(times, q, q, q, degree, wp, geo, rules)
+        # The entries check_in_halves calls from Python (compiled for these argument types once).
+        first_reference(times, q, q, q, degree, wp, geo, rules)
+        chunk_samples(times, q, q, q, degree, wp, 0, 0, 3, geo, rules, np.nan, False, dex)
+        bisect_rest(times, q, q, q, degree, wp, geo, rules, dex, 0.0, np.inf, 3)
+    chunk_refusal(times, 0, 8, -1, np.nan, -1, 0.0, True, rules, 3)
     return time.perf_counter() - t0

@@ -1,6 +1,7 @@
-"""Compiled kernels of the motion check (numba, ``nogil``): the reference's loop one sample at a time.
+"""Compiled kernels of the motion check (numba): sampling the joint interpolation and one sample's checks.
 
-See :mod:`~prrr_planner.core.execution.motion_check`, which calls them and builds the result. The robot's
+See :mod:`~prrr_planner.core.execution.motion_check`, which calls them and builds the result, and
+:mod:`.motion_check_walk`, the order in which the samples are checked. The robot's
 maths (forward kinematics, chain state, det A, dexterity) are the shared twins of
 :mod:`~prrr_planner.core.kinematics.compiled`; this module adds the spline sampling and the order of checks.
 """
@@ -22,8 +23,6 @@ from ..kinematics.compiled import (
     platform_joint,
     wrap_angle,
 )
-from .motion_bound import DEPTH
-from .motion_bound_compiled import HI, LO, SEG, first_intervals, halves, lower_bound
 
 # Refusal codes of _check_kernel, in the reference's order of checks within a chunk (_NONE: no refusal);
 # _BOUND: the dexterity bound between samples is below the minimum at the smallest step (after all checks).
@@ -252,108 +251,3 @@ def _check_sample(q, wp, sg, nx, s, geo, rules, ref, ref_known, take_ref):
         return _DEXTERITY, f, -1, f, sign
     value, joint = _limits(q, rules)
     return (0 if joint < 0 else _LIMITS), value, joint, f, sign
-
-
-# -- chunks and the whole motion ------------------------------------------------------------------------------
-@jit(inline=True)
-def _where(idx, first, inner, n, T):
-    """(segment, fraction) of sample idx of the chunk from segment ``first`` (the last: the final waypoint)."""
-    if idx < inner:
-        return first + idx // n, (idx % n) / n
-    return max(T - 2, 0), 1.0
-
-
-@jit
-def _check_chunk(times, positions, velocities, accelerations, degree, wp, first, geo, rules, ref, ref_known, dex):
-    """Check the samples of segments first .. first + per_chunk (and the final waypoint if they are the last).
-
-    The dexterity of every safe sample goes into ``dex``, indexed as the whole motion's samples.
-
-    Returns (code, sample of the refusal, its dexterity or joint value, joint, lowest dexterity, samples,
-    det A sign reference, whether it is known): the lowest refusal code any sample has, at the first
-    sample with it, as the reference reports the first check that fails anywhere in the chunk.
-    """
-    T, n = times.shape[0], rules.substeps
-    inner = (min(first + rules.per_chunk, T - 1) - first) * n
-    count = inner + (1 if first + rules.per_chunk >= T - 1 else 0)
-    q = np.empty(6)
-    best, at, best_value, best_joint, lowest = _NONE, -1, np.nan, -1, np.inf
-    for idx in range(count):
-        sg, s = _where(idx, first, inner, n, T)
-        nx = min(sg + 1, T - 1)
-        _sample(times, positions, velocities, accelerations, degree, times[sg] + s * (times[nx] - times[sg]), q)
-        take_ref = not ref_known and idx == 0
-        code, value, joint, f, sign = _check_sample(q, wp, sg, nx, s, geo, rules, ref, ref_known, take_ref)
-        if take_ref and (code == 0 or code >= _TYPE_TWO):
-            ref, ref_known = sign, True
-        if code == 0 or code >= _DEXTERITY:
-            lowest = min(lowest, f)
-        if code == 0:
-            dex[first * n + idx] = f
-        if code != 0 and code < best:
-            best, at, best_value, best_joint = code, idx, value, joint
-    return best, at, best_value, best_joint, lowest, count, ref, ref_known
-
-
-@jit(nogil=True)
-def _check_kernel(times, positions, velocities, accelerations, degree, wp, geo, rules):
-    """:func:`check_motion`'s loop over chunks and :func:`_check_segments`, one sample at a time: a Refusal."""
-    T = times.shape[0]
-    lowest, ref, ref_known, samples, first = np.inf, np.nan, False, 0, 0
-    dex = np.empty((T - 1) * rules.substeps + 1)
-    while first < T - 1:
-        code, at, value, joint, chunk_min, count, ref, ref_known = _check_chunk(
-            times, positions, velocities, accelerations, degree, wp, first, geo, rules, ref, ref_known, dex)
-        samples += count
-        if code > _TYPE_TWO and ref_known and ref == 0.0:
-            # Reference: "flip.any() or ref == 0" at argmax(flip), i.e. sample 0 when nothing flips.
-            return Refusal(_TYPE_TWO, times[first], first, 0.0, np.nan, -1, np.nan, samples)
-        if code != _NONE:
-            inner = (min(first + rules.per_chunk, T - 1) - first) * rules.substeps
-            sg, s = _where(at, first, inner, rules.substeps, T)
-            t = times[sg] + s * (times[min(sg + 1, T - 1)] - times[sg])
-            return Refusal(code, t, sg, s, value, joint, np.nan, samples)
-        lowest = min(lowest, chunk_min)
-        first += rules.per_chunk
-    out = _bisect(times, positions, velocities, accelerations, degree, wp, geo, rules, dex, ref)
-    return Refusal(out.code, out.t, out.seg, out.s, out.value, out.joint, min(lowest, out.lowest),
-                   samples + out.samples)
-
-
-@jit
-def _bisect(times, positions, velocities, accelerations, degree, wp, geo, rules, dex, ref):
-    """The reference's ``_bisect``: check the midpoints of the unproven intervals round by round (a Refusal)."""
-    rows = np.empty((dex.shape[0] - 1, 6))
-    count = first_intervals(times, dex, rules.substeps, rules.min_dexterity, rows)
-    lowest, samples, chunk = np.inf, 0, rules.chunk_samples
-    q = np.empty(6)
-    for depth in range(1, DEPTH + 1):
-        if count == 0:
-            break
-        mid, f_mid = np.empty(count), np.empty(count)
-        best, at, best_value, best_joint = _NONE, -1, np.nan, -1
-        for i in range(count):
-            sg = int(rows[i, SEG])
-            mid[i] = 0.5 * (rows[i, LO] + rows[i, HI])
-            _sample(times, positions, velocities, accelerations, degree,
-                    times[sg] + mid[i] * (times[sg + 1] - times[sg]), q)
-            code, value, joint, f, _ = _check_sample(q, wp, sg, sg + 1, mid[i], geo, rules, ref, True, False)
-            f_mid[i] = f
-            if code == 0:
-                lowest = min(lowest, f)
-            elif code < best:
-                best, at, best_value, best_joint = code, i, value, joint
-            if (i + 1) % chunk == 0 or i + 1 == count:          # the end of one of the reference's chunks
-                samples += i % chunk + 1
-                if best != _NONE:
-                    sg = int(rows[at, SEG])
-                    return Refusal(best, times[sg] + mid[at] * (times[sg + 1] - times[sg]), sg, mid[at],
-                                   best_value, best_joint, np.nan, samples)
-        out = np.empty((2 * count, 6))
-        kept = halves(times, rows, count, mid, f_mid, rules.min_dexterity, out)
-        if depth == DEPTH and kept > 0:
-            sg, s = int(out[0, SEG]), out[0, LO]
-            return Refusal(_BOUND, times[sg] + s * (times[sg + 1] - times[sg]), sg, s, lower_bound(times, out[0]),
-                           -1, np.nan, samples)
-        rows, count = out, kept
-    return Refusal(0, np.nan, -1, np.nan, np.nan, -1, lowest, samples)

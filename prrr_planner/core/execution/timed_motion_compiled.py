@@ -1,4 +1,4 @@
-"""numba twin of the timing of both parts of a motion (``trajectory._timed_motion``): one compiled call.
+"""numba twin of the timing of both parts of a motion (``trajectory._timed_motion``): one compiled call a part.
 
 The reconfiguration (waypoints 0..k, the rails capped at the reconfiguration speed) and the path (k..)
 are each reduced to the waypoints that move, split at corners (``trajectory.pieces_at_corners``), and
@@ -20,10 +20,13 @@ import math
 import numpy as np
 
 from ..jit import jit
+from . import side_thread
 from .motion_check_compiled import _assemble_kernel
 from .timing_compiled import refined_timing
 from .timing_jerk import JERK_SHARE
 from .timing_result import END_POINTS, MAX_ROUNDS, SLOW_DOWN, SWEEP_MARGIN, WIDTH
+
+PARALLEL_FROM = 48           # path waypoints from which the two parts are timed at once
 
 
 @jit
@@ -129,36 +132,18 @@ def _timed_part(positions, c, sel, vmax, amax, jmax, cartesian_speed, corner):
 
 
 @jit(nogil=True)
-def timed_motion_kernel(poses, positions, k, length, reconf_limits, limits, cartesian_speed, corner):
-    """Both parts timed and joined: times, q, v, a, source, reconfiguration waypoints; ok (False: use numpy)."""
+def timed_part_kernel(poses, positions, lo, hi, length, lim, cartesian_speed, corner):
+    """One part (waypoints ``lo`` .. ``hi``) timed: times, q, v, a, source; status 1 ok, 0 nothing moves, -1 numpy."""
     m = len(poses)
     c = np.empty((m, 6))
     for i in range(m):
         c[i, 0], c[i, 1], c[i, 2] = poses[i, 0], poses[i, 1], length * poses[i, 2]
         c[i, 3], c[i, 4], c[i, 5] = positions[i, 0], positions[i, 1], positions[i, 2]
-    parts = []
-    last = []
-    for lo, hi, lim in ((0, k, reconf_limits), (k, m - 1, limits)):
-        sel = _moving(positions, lo, hi)
-        if len(sel) < 2:
-            continue
-        t, q, v, a, src, ok = _timed_part(positions, c, sel, lim[0], lim[1], lim[2], cartesian_speed, corner)
-        if not ok:
-            return t, q, v, a, src, 0, False
-        parts.append((t, q, v, a, src))
-        last.append(src[len(src) - 1])
-    if len(parts) == 0:
-        return np.zeros(0), np.zeros((0, 6)), np.zeros((0, 6)), np.zeros((0, 6)), np.zeros(0, np.int64), 0, False
-    if len(parts) == 1:
-        t, q, v, a, src = parts[0]
-        return t, q, v, a, src, len(t) if last[0] == k else 1, True
-    (t0, q0, v0, a0, s0), (t1, q1, v1, a1, s1) = parts[0], parts[1]
-    n0, n1 = len(t0), len(t1) - 1
-    times = np.empty(n0 + n1)
-    times[:n0] = t0 + 0.0
-    times[n0:] = t1[1:] + t0[n0 - 1]
-    q, v, a = np.vstack((q0, q1[1:])), np.vstack((v0, v1[1:])), np.vstack((a0, a1[1:]))
-    return times, q, v, a, np.concatenate((s0, s1[1:])), n0, True
+    sel = _moving(positions, lo, hi)
+    if len(sel) < 2:
+        return np.zeros(0), np.zeros((0, 6)), np.zeros((0, 6)), np.zeros((0, 6)), np.zeros(0, np.int64), 0
+    t, q, v, a, src, ok = _timed_part(positions, c, sel, lim[0], lim[1], lim[2], cartesian_speed, corner)
+    return t, q, v, a, src, 1 if ok else -1
 
 
 @jit
@@ -184,10 +169,35 @@ def timed_motion(poses, positions, k: int, length: float, reconf_limits, limits,
     """(times, positions, velocities, accelerations, source, reconfiguration waypoints), or None: take numpy.
 
     ``reconf_limits`` and ``limits`` are (max velocity, max acceleration, max jerk) (6,) arrays of the two
-    parts; ``corner`` the cosine of ``trajectory.CORNER_COS``.
+    parts; ``corner`` the cosine of ``trajectory.CORNER_COS``. The parts are independent (each from rest
+    to rest), so a long motion times them at once (:func:`~prrr_planner.core.execution.side_thread.both`).
     """
     as_f = lambda x: np.ascontiguousarray(x, dtype=np.float64)  # noqa: E731
-    out = timed_motion_kernel(as_f(poses), as_f(positions), int(k), float(length),
-                              tuple(as_f(x) for x in reconf_limits), tuple(as_f(x) for x in limits),
-                              float(cartesian_speed), float(corner))
-    return out[:6] if out[6] else None
+    poses, positions = as_f(poses), as_f(positions)
+    k, length, speed, corner = int(k), float(length), float(cartesian_speed), float(corner)
+    reconf_limits, limits = tuple(as_f(x) for x in reconf_limits), tuple(as_f(x) for x in limits)
+
+    def part(lo, hi, lim):
+        return lambda: timed_part_kernel(poses, positions, lo, hi, length, lim, speed, corner)
+
+    m = len(poses)
+    reconf, path = part(0, k, reconf_limits), part(k, m - 1, limits)
+    if m - k >= PARALLEL_FROM and k > 0:
+        second, first = side_thread.both(path, reconf)
+    else:
+        first, second = reconf(), path()
+    if first[5] < 0 or second[5] < 0:
+        return None
+    parts = [p[:5] for p in (first, second) if p[5] == 1]
+    if not parts:
+        return None
+    if len(parts) == 1:
+        t, q, v, a, src = parts[0]
+        return t, q, v, a, src, len(t) if src[-1] == k else 1
+    (t0, q0, v0, a0, s0), (t1, q1, v1, a1, s1) = parts
+    n0 = len(t0)
+    times = np.empty(n0 + len(t1) - 1)
+    times[:n0] = t0 + 0.0
+    times[n0:] = t1[1:] + t0[n0 - 1]
+    return (times, np.vstack((q0, q1[1:])), np.vstack((v0, v1[1:])), np.vstack((a0, a1[1:])),
+            np.concatenate((s0, s1[1:])), n0)

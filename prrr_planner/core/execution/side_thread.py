@@ -1,0 +1,81 @@
+"""A second thread for independent compiled kernels: two halves of one step on two cores.
+
+The motion's compiled kernels release the GIL (numba ``nogil``), so two of them that share no data
+run at once on a machine with two cores: :func:`both` runs one on a long-lived daemon thread while
+the caller runs the other, and returns both results. The work and its results are the same as one
+after the other (the halves are independent and combined in a fixed order), so this changes the
+wall time only. A call made while the thread is busy with another caller's work, or with
+``PRRR_SIDE_THREAD=0`` in the environment, runs both halves on the caller's thread.
+"""
+
+from __future__ import annotations
+
+import os
+import queue
+import threading
+from collections.abc import Callable
+
+_ENABLED = os.environ.get("PRRR_SIDE_THREAD", "1") != "0"
+
+
+class _SideThread:
+    """One daemon thread that runs a function at a time and hands back its result (or its exception)."""
+
+    def __init__(self):
+        self._work: queue.SimpleQueue = queue.SimpleQueue()
+        self._done: queue.SimpleQueue = queue.SimpleQueue()
+        self.lock = threading.Lock()          # one caller at a time owns the thread
+        self._thread = threading.Thread(target=self._serve, name="prrr_side_thread", daemon=True)
+        self._thread.start()
+
+    def _serve(self) -> None:
+        while True:
+            fn = self._work.get()
+            try:
+                self._done.put((True, fn()))
+            except BaseException as exc:      # handed to the caller, raised there
+                self._done.put((False, exc))
+
+    def both(self, first: Callable[[], object], second: Callable[[], object]) -> tuple[object, object]:
+        self._work.put(second)
+        try:
+            a = first()
+        finally:
+            ok, b = self._done.get()          # always collected, so the next call gets its own result
+        if not ok:
+            raise b
+        return a, b
+
+
+_side: _SideThread | None = None
+_start = threading.Lock()
+
+
+def _forget() -> None:
+    """In a forked child the thread is gone: start another on first use."""
+    global _side, _start
+    _side, _start = None, threading.Lock()
+
+
+os.register_at_fork(after_in_child=_forget)
+
+
+def both(first: Callable[[], object], second: Callable[[], object]) -> tuple[object, object]:
+    """``(first(), second())``, with ``second`` on the side thread while ``first`` runs here.
+
+    Both should spend their time in ``nogil`` kernels; an exception of either is raised here (the
+    first's before the second's), after both have finished.
+    """
+    global _side
+    if not _ENABLED:
+        return first(), second()
+    if _side is None:
+        with _start:
+            if _side is None:
+                _side = _SideThread()
+    if not _side.lock.acquire(blocking=False):        # another caller's halves run there now
+        return first(), second()
+    try:
+        return _side.both(first, second)
+    finally:
+        _side.lock.release()
