@@ -212,3 +212,21 @@ def test_a_withdrawal_is_the_motion_before_to_its_end_and_the_jtc_runs_it_instea
                          (now + 2 * MS, message(names, b.handover)), (now + 2 * MS, withdrawn)])
     assert not [line for line in jtc.log if line.level == "ERROR"]
     assert np.abs(rec.positions - planned_at(b.before, rec.times_ns)).max() <= 1e-6    # path B never ran
+
+
+def test_the_compiled_continuation_is_bitwise_the_numpy_one(planner, scenario):
+    """Its waypoint poses by the compiled FK (stop_compiled.poses_by_fk): forward_kinematics_batch's, bit for bit."""
+    _, sent = scenario
+    robot, hold = planner.robot, RobotState.at_rest(planner.robot).pose
+    pairs = []
+    for b in sent:                      # from the held initial state (A), then mid-motion (B)
+        pairs.append([hand_over(robot, b.before, b.handover.stamp_ns, b.handover.takeover_ns, b.motion, hold,
+                                compiled=c).trajectory for c in (True, False)])
+        now = b.published + 50 * MS
+        pairs.append([withdrawal(robot, b.before, now - EARLY, now, now + LEAD, hold, compiled=c)
+                      for c in (True, False)])
+    for got, expected in pairs:
+        assert got.poses is not None
+        for name in ("times", "positions", "velocities", "accelerations", "poses"):
+            assert getattr(got, name).tobytes() == getattr(expected, name).tobytes(), name
+        assert got.reconfiguration_points == expected.reconfiguration_points

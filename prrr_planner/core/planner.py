@@ -196,7 +196,7 @@ class RedundancyPlanner:
         """
         if not jit.available():
             return 0.0
-        from .execution import motion_check, reconfiguration, timing
+        from .execution import motion_check, reconfiguration, stop_compiled, timing
         from .maps import cover, path_cover
         t0 = time.perf_counter()
         spso_compiled.warm_up()
@@ -205,6 +205,7 @@ class RedundancyPlanner:
         path_cover.warm_up()
         motion_check.warm_up()
         timing.warm_up()
+        stop_compiled.warm_up()
         return time.perf_counter() - t0
 
     def with_settings(self, **changes) -> RedundancyPlanner:

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import jit
 from ..kinematics.robot import Robot
 from .timeline import Timeline
 from .trajectory import JointTrajectory
@@ -68,13 +69,29 @@ def _breakpoints(timeline: Timeline, from_ns: int, to_ns: int) -> np.ndarray:
     return np.unique(np.concatenate(times))
 
 
+def _poses_by_fk(robot: Robot, positions: np.ndarray, guess: np.ndarray, compiled: bool | None) -> np.ndarray:
+    """Platform poses (n, 3) of joint rows ``positions`` (n, 6), each by Newton from its ``guess`` row (n, 3).
+
+    The guess itself where Newton does not converge. Compiled: :func:`.stop_compiled.poses_by_fk`, bitwise
+    ``forward_kinematics_batch``.
+    """
+    if jit.use_compiled(compiled):
+        from ..kinematics.geometry import kernel_geometry
+        from .stop_compiled import poses_by_fk
+        poses, converged = poses_by_fk(positions, guess, kernel_geometry(robot))
+    else:
+        fk = robot.forward_kinematics_batch(positions[:, 3:], positions[:, :3], guess)
+        poses, converged = fk.poses, fk.converged
+    return np.where(converged[:, None], poses, guess)
+
+
 def continuation(robot: Robot, timeline: Timeline, from_ns: int, to_ns: int,
-                 hold_pose=None) -> JointTrajectory:
+                 hold_pose=None, compiled: bool | None = None) -> JointTrajectory:
     """The motion of ``timeline`` from ``from_ns`` to ``to_ns`` as a trajectory whose time 0 is ``from_ns``.
 
     Waypoint poses are the platform poses by forward kinematics, started near the timeline's own
     waypoint poses (its assembly), or at ``hold_pose`` (3,) where it holds its initial state; None
-    if some are unknown.
+    if some are unknown. ``compiled``: the FK by the compiled kernel (None: when numba is available).
     """
     if to_ns <= from_ns:
         raise ValueError("a continuation needs to_ns > from_ns")
@@ -87,16 +104,14 @@ def continuation(robot: Robot, timeline: Timeline, from_ns: int, to_ns: int,
             for n, s in zip(near, samples)]
     poses = None
     if all(n is not None for n in near):          # one batch FK, each started on the timeline's assembly
-        guess = np.array([n[0] for n in near], dtype=np.float64)
-        fk = robot.forward_kinematics_batch(positions[:, 3:], positions[:, :3], guess)
-        poses = np.where(fk.converged[:, None], fk.poses, guess)
+        poses = _poses_by_fk(robot, positions, np.array([n[0] for n in near], dtype=np.float64), compiled)
     return JointTrajectory((at - at[0]) * 1e-9, positions, np.array([s.velocities for s in samples]),
                            poses,
                            accelerations=np.array([s.accelerations for s in samples]))
 
 
 def hand_over(robot: Robot, timeline: Timeline, stamp_ns: int, takeover_ns: int, motion: JointTrajectory,
-              hold_pose=None) -> HandOver:
+              hold_pose=None, compiled: bool | None = None) -> HandOver:
     """The trajectory to send: ``timeline``'s continuation from ``stamp_ns``, then ``motion`` from ``takeover_ns``.
 
     Parameters
@@ -107,8 +122,9 @@ def hand_over(robot: Robot, timeline: Timeline, stamp_ns: int, takeover_ns: int,
         state there (the motion was built from it).
     motion : the new checked motion (times from its own start, s; with velocities and accelerations).
     hold_pose : (3,) the platform pose of the timeline's initial state (for its waypoint poses).
+    compiled : the continuation's FK by the compiled kernel or numpy (None: when numba is available).
     """
-    head = continuation(robot, timeline, stamp_ns, takeover_ns, hold_pose)
+    head = continuation(robot, timeline, stamp_ns, takeover_ns, hold_pose, compiled)
     off = np.abs(head.positions[-1] - motion.positions[0]).max()
     if off > 1e-9:
         raise ValueError(f"the motion does not begin at the timeline's state at its take-over (off by {off:.3g})")
@@ -128,7 +144,7 @@ def hand_over(robot: Robot, timeline: Timeline, stamp_ns: int, takeover_ns: int,
 
 
 def withdrawal(robot: Robot, before: Timeline, stamp_ns: int, now_ns: int, min_end_ns: int,
-               hold_pose=None) -> JointTrajectory:
+               hold_pose=None, compiled: bool | None = None) -> JointTrajectory:
     """The motion ``before`` a trajectory given up on, to send again from ``stamp_ns`` (time 0 there).
 
     It runs to the end of the segment running at ``now_ns`` (at rest there, as every trajectory ends), and
@@ -138,4 +154,4 @@ def withdrawal(robot: Robot, before: Timeline, stamp_ns: int, now_ns: int, min_e
     end = int(min_end_ns)
     if sample.segment is not None and not sample.finished:
         end = max(end, sample.segment.start_ns + round(sample.segment.trajectory.duration * 1e9))
-    return continuation(robot, before, stamp_ns, end, hold_pose)
+    return continuation(robot, before, stamp_ns, end, hold_pose, compiled)

@@ -7,6 +7,10 @@ deceleration over D would end), the shortest D that keeps every joint within its
 and jerk limits. It continues the running motion's position, velocity and acceleration, so the
 controller's quintic (or any interpolation) starts without a step; over a few millimetres it leaves the
 running path along its tangent, and the motion check verifies it like the rest of the motion.
+
+With numba (``compiled`` True or None) both stops are one compiled call each (:mod:`.stop_compiled`),
+bitwise the numpy forms below: the stop along the running motion with the compiled peaks, the quintic
+stop with the numpy ones, as here.
 """
 
 from __future__ import annotations
@@ -15,11 +19,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import jit
 from ..kinematics.limits import JointLimits
 from ..kinematics.robot import Robot
 from .limit_check import peak_ratios
 
 _BISECTIONS = 24
+_NO_STOP = "no stop within the joint limits (is the robot faster than its own velocity limit?)"
+_NOT_ASSEMBLED = "the robot cannot come to rest smoothly: the stop's end does not assemble"
 
 
 @dataclass(frozen=True)
@@ -58,7 +65,7 @@ def stop_duration(q0, v0, a0, limits: JointLimits) -> float:
     while _ratio(hi, q0, v0, a0, limits) > 1.0:
         hi *= 2.0
         if hi > 60.0:
-            raise ValueError("no stop within the joint limits (is the robot faster than its own velocity limit?)")
+            raise ValueError(_NO_STOP)
     lo = 0.0
     for _ in range(_BISECTIONS):
         mid = 0.5 * (lo + hi)
@@ -103,8 +110,35 @@ def stop_along(robot: Robot, start, limits: JointLimits, compiled: bool | None =
     """Stop on the running motion's own path (time-scaled), or None if no D up to 8 s keeps the limits.
 
     The velocity never exceeds the running motion's (τ' <= 1), so a robot moving at its limits can stop.
-    ``compiled``: the peaks by the compiled twin (bitwise the numpy ones, see ``limit_check``).
+    ``compiled``: the whole stop by :func:`.stop_compiled.stop_along_kernel` (a running quintic spline),
+    else the numpy form below with the peaks of the compiled twin (bitwise the kernel's); False: numpy.
     """
+    if jit.use_compiled(compiled):
+        traj = start.running
+        if traj.velocities is not None and traj.accelerations is not None and len(traj.times) >= 2:
+            from ..kinematics.geometry import kernel_geometry
+            from . import stop_compiled as sc
+            f = _kernel_array
+            outcome, D, times, q, v, a, poses = sc.stop_along_kernel(
+                f(traj.times), f(traj.positions), f(traj.velocities), f(traj.accelerations),
+                float(start.running_t), f(start.joints), f(start.velocities), f(start.accelerations),
+                f(start.pose), f(limits.max_velocity), f(limits.max_acceleration), f(limits.max_jerk), STOP_STEP,
+                kernel_geometry(robot))
+            if outcome == sc.OK:
+                return Stop(times, q, v, a, poses, True, f"stop along the running motion in {D * 1e3:.0f} ms")
+            if outcome == sc.NONE:
+                return None
+    return _stop_along_numpy(robot, start, limits, compiled)
+
+
+def _kernel_array(x) -> np.ndarray:
+    """``x`` as the kernels were compiled for: C-contiguous, writable float64 (a read-only one is copied)."""
+    a = np.ascontiguousarray(x, dtype=np.float64)
+    return a if a.flags.writeable else a.copy()
+
+
+def _stop_along_numpy(robot: Robot, start, limits: JointLimits, compiled: bool | None) -> Stop | None:
+    """:func:`stop_along` in numpy; ``compiled`` chooses the peaks only (``limit_check.peak_ratios``)."""
     traj, t0 = start.running, float(start.running_t)
     D = max(2.0 * float(np.max(np.abs(start.velocities) / limits.max_acceleration)), 0.02)
     while _along_ratio(traj, t0, D, limits, compiled) > 1.0:
@@ -126,6 +160,7 @@ def smooth_stop(robot: Robot, start, limits: JointLimits, compiled: bool | None 
     """Bring ``start`` (a moving :class:`~prrr_planner.core.motion.RobotState`) to rest within ``limits``.
 
     Along the running motion when ``start.running`` is known (:func:`stop_along`), else by one quintic.
+    ``compiled``: the compiled kernels (True, or None when numba is available) or numpy (False).
     """
     if getattr(start, "running", None) is not None and getattr(start.running, "accelerations", None) is not None:
         along = stop_along(robot, start, limits, compiled)
@@ -134,17 +169,43 @@ def smooth_stop(robot: Robot, start, limits: JointLimits, compiled: bool | None 
     q0 = np.asarray(start.joints, dtype=np.float64)
     v0 = np.asarray(start.velocities, dtype=np.float64)
     a0 = np.asarray(getattr(start, "accelerations", np.zeros(6)), dtype=np.float64)
-    zero = np.zeros(6)
-    nan = np.full((2, 6), np.nan)
+    pose0 = np.asarray(start.pose, dtype=np.float64)
+    if jit.use_compiled(compiled):
+        return _quintic_stop_compiled(robot, limits, q0, v0, a0, pose0)
     try:
         D = stop_duration(q0, v0, a0, limits)
     except ValueError as exc:
-        return Stop(np.zeros(2), nan, nan, nan, np.full((2, 3), np.nan), False, str(exc))
+        return _failed(str(exc))
     q1 = q0 + 0.5 * v0 * D + a0 * (D * D / 12.0)
     fk = robot.forward_kinematics(q1[3:], q1[:3], start.pose)
     if not fk.converged:
-        return Stop(np.zeros(2), nan, nan, nan, np.full((2, 3), np.nan), False,
-                    "the robot cannot come to rest smoothly: the stop's end does not assemble")
+        return _failed(_NOT_ASSEMBLED)
+    return _quintic_stop(D, q0, v0, a0, q1, pose0, fk.pose)
+
+
+def _failed(message: str) -> Stop:
+    nan = np.full((2, 6), np.nan)
+    return Stop(np.zeros(2), nan, nan, nan, np.full((2, 3), np.nan), False, message)
+
+
+def _quintic_stop(D: float, q0, v0, a0, q1, pose0, pose1) -> Stop:
+    """The quintic stop over D (s) from (q₀, v₀, a₀) at ``pose0`` to rest at q₁, ``pose1``."""
+    zero = np.zeros(6)
     return Stop(np.array([0.0, D]), np.vstack([q0, q1]), np.vstack([v0, zero]), np.vstack([a0, zero]),
-                np.vstack([np.asarray(start.pose, dtype=np.float64), fk.pose]), True,
+                np.vstack([pose0, pose1]), True,
                 f"stop in {D * 1e3:.0f} ms over {np.abs(q1 - q0).max() * 1e3:.2f} mm/mrad")
+
+
+def _quintic_stop_compiled(robot: Robot, limits: JointLimits, q0, v0, a0, pose0) -> Stop:
+    """The quintic stop of :func:`smooth_stop` by :func:`.stop_compiled.stop_quintic_kernel` (bitwise numpy's)."""
+    from ..kinematics.geometry import kernel_geometry
+    from . import stop_compiled as sc
+    f = _kernel_array
+    outcome, D, q1, pose1 = sc.stop_quintic_kernel(f(q0), f(v0), f(a0), f(pose0), f(limits.max_velocity),
+                                                   f(limits.max_acceleration), f(limits.max_jerk), _BISECTIONS,
+                                                   kernel_geometry(robot))
+    if outcome == sc.NONE:
+        return _failed(_NO_STOP)
+    if outcome == sc.NOT_ASSEMBLED:
+        return _failed(_NOT_ASSEMBLED)
+    return _quintic_stop(D, q0, v0, a0, q1, pose0, pose1)
