@@ -291,6 +291,9 @@ def report(res: dict, outcomes: list[dict], args) -> dict:
         bound = np.median(table[:, 2]) + np.median(lat[FLOOR]) + 1.5
         print(f"issue 17 targets: p50 {np.median(lat[PLANNER]):.2f} <= plan + floor + 1.5 = {bound:.2f} ms; "
               f"p99 {np.percentile(lat[PLANNER], 99):.2f} <= 15 ms; motion p50 {np.median(table[:, 3]):.2f} <= 1.5 ms")
+        # Read with "the plan's own time" = the planner's own work (in -> published), the bound is on the edge.
+        edge = np.median(until) + np.median(lat[FLOOR]) + 1.5
+        print(f"  the same p50 against the planner's own time: <= in -> published + floor + 1.5 = {edge:.2f} ms")
     return {"latency_ms": {ns or "/": v.tolist() for ns, v in lat.items()},
             "pickup_ms": {ns or "/": v.tolist() for ns, v in pick.items()}, "lost": res["lost"],
             "split_names": names, "split_ms": table.tolist()}
