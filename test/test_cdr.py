@@ -22,7 +22,9 @@ from rclpy.serialization import deserialize_message, serialize_message  # noqa: 
 from sensor_msgs.msg import JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
 
+from prrr_planner.core.execution.tracker import JointReading  # noqa: E402
 from prrr_planner.nodes import cdr  # noqa: E402
+from prrr_planner.nodes.cdr import joint_state as cdr_joint_state  # noqa: E402
 from prrr_planner.nodes.cdr import path as cdr_path  # noqa: E402
 from prrr_planner.nodes.cdr import trajectory as cdr_trajectory  # noqa: E402
 from prrr_planner.nodes.conversions import (  # noqa: E402
@@ -32,7 +34,10 @@ from prrr_planner.nodes.conversions import (  # noqa: E402
     path_to_poses,
     poses_from_path_arrays,
     poses_to_path,
+    yaw_from_quaternion,
 )
+from prrr_planner.nodes.joint_state_inbox import JointStateInbox  # noqa: E402
+from prrr_planner.nodes.on_demand import pose_stamped_xy_yaw  # noqa: E402
 from prrr_planner.nodes.trajectory_messages import (  # noqa: E402
     joint_trajectory_arrays,
     trajectory_arrays,
@@ -418,3 +423,212 @@ def test_durations_in_the_bytes_are_the_exact_rule():
     data = cdr.encode_joint_trajectory(NAMES, [2.9999999999999996, 4.0], np.zeros((2, 6)), None, "f")
     msg = deserialize_message(data, JointTrajectory)
     assert [p.time_from_start for p in msg.points] == [Duration(sec=3, nanosec=0), Duration(sec=4, nanosec=0)]
+
+
+def _struct_joint_state(e: str, stamp, frame_id: str, names, position, velocity, effort=()) -> bytes:
+    """Reference CDR writer of a JointState with plain struct packing and either byte order."""
+    out = bytearray(b"\x00\x00\x00\x00" if e == ">" else b"\x00\x01\x00\x00")
+
+    def put(fmt, *v, align):
+        out.extend(bytes(-(len(out) - 4) % align))
+        out.extend(struct.pack(e + fmt, *v))
+
+    def string(s):
+        b = s.encode() + b"\0"
+        put("I", len(b), align=4)
+        out.extend(b)
+
+    put("iI", *stamp, align=4)
+    string(frame_id)
+    put("I", len(names), align=4)
+    for name in names:
+        string(name)
+    for values in (position, velocity, effort):
+        put("I", len(values), align=4)
+        if len(values):
+            put(f"{len(values)}d", *values, align=8)
+    return bytes(out)
+
+
+def _bits(values) -> list[int]:
+    """The float64 bit patterns (-0.0 is not 0.0, every NaN's payload counts)."""
+    return np.asarray(values, dtype=np.float64).view(np.uint64).tolist()
+
+
+def _same_joint_state(a, b) -> None:
+    assert (a.stamp_ns, a.names) == (b.stamp_ns, b.names)
+    assert a.position.dtype == b.position.dtype == a.velocity.dtype == b.velocity.dtype == np.float64
+    assert _bits(a.position) == _bits(b.position) and _bits(a.velocity) == _bits(b.velocity)
+
+
+NAN_PAYLOAD = np.uint64(0x7FF8_0000_0000_0123).view(np.float64)   # a quiet NaN that is not the default one
+
+
+def _joint_state_stream(rng: np.random.Generator, n: int) -> list[tuple[str, bytes]]:
+    """(kind, bytes): mostly one robot's joint states; among them other layouts, byte order, cut and garbled bytes."""
+    out = []
+    for _ in range(n):
+        kind = rng.choice(["robot"] * 8 + ["rest", "reordered", "frame", "counts", "big", "cut", "flip", "garbage"])
+        stamp = (int(rng.integers(-2 ** 31, 2 ** 31)), int(rng.integers(0, 10 ** 9)))
+        names, frame, k, v = NAMES, "", 6, 6
+        if kind == "reordered":
+            names = NAMES[::-1]
+        elif kind == "frame":
+            frame = "base_" * int(rng.integers(1, 4))
+        elif kind == "counts":
+            k, v = int(rng.integers(0, 8)), int(rng.choice([0, 6]))
+        pos, vel = _values(rng, 1, k, 0.1)[0], _values(rng, 1, v, 0.1)[0]
+        if kind == "rest":                    # zero velocities, signed zeros, NaNs with payloads (kept bit for bit)
+            pos[rng.random(k) < 0.3] = -0.0
+            vel[:] = rng.choice([0.0, -0.0, 0.0, NAN_PAYLOAD], size=v)
+            kind = "robot"
+        data = _struct_joint_state(">" if kind == "big" else "<", stamp, frame, (names * 2)[:max(k, 6)], pos, vel,
+                                   rng.normal(size=int(rng.integers(0, 3))))
+        if kind == "cut":
+            data = data[:int(rng.integers(0, len(data)))]
+        elif kind == "flip":
+            raw = bytearray(data)
+            raw[int(rng.integers(0, len(raw)))] ^= 1 << int(rng.integers(0, 8))
+            data = bytes(raw)
+        elif kind == "garbage":
+            data = b"\x00\x01\x00\x00" + rng.bytes(int(rng.integers(0, 120)))
+        out.append((str(kind), data))
+    return out
+
+
+def _decoded(decode, data):
+    try:
+        return decode(data)
+    except MessageError as exc:
+        return exc
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_joint_state_decoder_reads_a_stream_as_decode_joint_state_does(monkeypatch, seed):
+    in_full = []
+    reference = cdr_joint_state._decode
+    monkeypatch.setattr(cdr_joint_state, "_decode", lambda data: in_full.append(data) or reference(data))
+    stream = _joint_state_stream(np.random.default_rng(seed), 400)
+    decoder = cdr_joint_state.JointStateDecoder()
+    got = [_decoded(decoder, d) for _, d in stream]
+    robot_in_full = sum(any(d is f for f in in_full) for kind, d in stream if kind == "robot")
+    expected = [_decoded(cdr.decode_joint_state, d) for _, d in stream]
+    numbers = cdr_joint_state.JointStateDecoder()            # the tuples of floats the inbox reads
+    for (_, d), g, e in zip(stream, got, expected):
+        assert isinstance(g, MessageError) == isinstance(e, MessageError)
+        n = _decoded(numbers.numbers, d)
+        assert isinstance(n, MessageError) == isinstance(e, MessageError)
+        if not isinstance(e, MessageError):
+            _same_joint_state(g, e)
+            assert (n.stamp_ns, n.names) == (e.stamp_ns, e.names)
+            assert all(type(v) is float for v in n.position + n.velocity)
+            assert _bits(n.position) == _bits(e.position) and _bits(n.velocity) == _bits(e.velocity)
+    assert sum(isinstance(e, MessageError) for e in expected) > 20
+    robot = sum(kind == "robot" for kind, _ in stream)
+    assert robot_in_full < 5 < 150 < robot                    # the robot's own are read at known offsets
+
+
+def _reference_reading(joint_names, data) -> JointReading | None:
+    """The inbox's reading of a joint state through decode_joint_state and numpy (what it was before its fast path)."""
+    try:
+        msg = cdr.decode_joint_state(data)
+    except MessageError:
+        return None
+    names = msg.names
+    if len(msg.position) != len(names) or not set(joint_names) <= set(names):
+        return None
+    order = [names.index(n) for n in joint_names]
+    pos = msg.position[order]
+    if not np.all(np.isfinite(pos)):
+        return None
+    vel = msg.velocity[order] if len(msg.velocity) == len(names) else None
+    if vel is not None and not np.all(np.isfinite(vel)):
+        vel = None
+    return JointReading(msg.stamp_ns, pos, vel)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_inbox_reads_a_stream_as_decode_joint_state_and_numpy_do(seed):
+    stream = _joint_state_stream(np.random.default_rng(100 + seed), 400)
+    inbox = JointStateInbox(NAMES[::-1], lambda: 0)         # the robot's order is not the messages'
+    kinds = set()
+    for _, data in stream:
+        got, expected = inbox._reading(data), _reference_reading(NAMES[::-1], data)
+        assert (got is None) == (expected is None)
+        if expected is None:
+            continue
+        assert got.stamp_ns == expected.stamp_ns and got.pose is None
+        assert got.positions.dtype == np.float64 and got.positions.shape == (6,)
+        assert _bits(got.positions) == _bits(expected.positions)
+        assert (got.velocities is None) == (expected.velocities is None)
+        if expected.velocities is not None:
+            assert got.velocities.dtype == np.float64 and _bits(got.velocities) == _bits(expected.velocities)
+            kinds.add("at rest" if not np.any(expected.velocities) else "moving")
+        else:
+            kinds.add("no velocities")
+    assert kinds == {"at rest", "moving", "no velocities"}
+
+
+@FUZZ
+@given(k=st.integers(0, 9), seed=st.integers(0, 2 ** 32 - 1), stamp=stamps, frame=frames,
+       names=st.lists(frames, min_size=9, max_size=9), velocity=st.booleans(), effort=st.booleans())
+def test_joint_state_bytes_decode_as_rclpy_deserializes_them(k, seed, stamp, frame, names, velocity, effort):
+    rng = np.random.default_rng(seed)
+    pos, vel = _values(rng, 1, k, 0.1)[0], _values(rng, 1, k, 0.1)[0]
+    msg = JointState(name=names[:k], position=pos.tolist(), velocity=vel.tolist() if velocity else [],
+                     effort=rng.normal(size=k).tolist() if effort else [])
+    msg.header.stamp, msg.header.frame_id = Time(sec=stamp[0], nanosec=stamp[1]), frame
+    data = serialize_message(msg)
+    decoder = cdr_joint_state.JointStateDecoder()
+    for _ in range(2):                                        # in full, then at the offsets it learnt
+        got = decoder(data)
+        _same_joint_state(got, cdr.decode_joint_state(data))
+        assert got.stamp_ns == stamp[0] * 1_000_000_000 + stamp[1] and got.names == tuple(names[:k])
+        assert np.array_equal(got.position, pos, equal_nan=True)
+        assert np.array_equal(got.velocity, vel if velocity else np.empty(0), equal_nan=True)
+
+
+def test_truncated_joint_state_bytes_are_refused_at_known_offsets_too():
+    data = _struct_joint_state("<", (1, 2), "base", NAMES, np.arange(6.0), np.ones(6), [0.5])
+    decoder = cdr_joint_state.JointStateDecoder()
+    decoder(data)
+    ends = len(_struct_joint_state("<", (1, 2), "base", NAMES, np.arange(6.0), np.ones(6))) - 4   # the velocities' end
+    for cut in range(ends):
+        with pytest.raises(MessageError, match="garbled JointState"):
+            decoder(data[:cut])
+        with pytest.raises(MessageError, match="garbled JointState"):
+            cdr.decode_joint_state(data[:cut])
+    _same_joint_state(decoder(data[:ends]), cdr.decode_joint_state(data[:ends]))
+
+
+# -- geometry_msgs/PoseStamped (the controller's end_effector_pose) ---------------------------------
+@FUZZ
+@given(seed=st.integers(0, 2 ** 32 - 1), stamp=stamps, frame=frames, e=st.sampled_from(["<", ">"]))
+def test_pose_stamped_bytes_give_the_pose_rclpy_deserializes(seed, stamp, frame, e):
+    rng = np.random.default_rng(seed)
+    values = _values(rng, 1, 7, 0.1)[0]
+    if e == "<":
+        msg = PoseStamped()
+        msg.header.stamp, msg.header.frame_id = Time(sec=stamp[0], nanosec=stamp[1]), frame
+        p, q = msg.pose.position, msg.pose.orientation
+        p.x, p.y, p.z, q.x, q.y, q.z, q.w = (float(v) for v in values)
+        data = serialize_message(msg)
+    else:
+        out = bytearray(b"\x00\x00\x00\x00") + struct.pack(">iI", *stamp)
+        raw = frame.encode() + b"\0"
+        out += struct.pack(">I", len(raw)) + raw
+        out += bytes(-(len(out) - 4) % 8) + struct.pack(">7d", *values)
+        data = bytes(out)
+    ref = deserialize_message(data, PoseStamped)
+    expected = [ref.pose.position.x, ref.pose.position.y, yaw_from_quaternion(ref.pose.orientation)]
+    assert np.array_equal(pose_stamped_xy_yaw(data), expected, equal_nan=True)
+
+
+def test_truncated_or_garbled_pose_stamped_bytes_are_refused():
+    data = cdr.encode_pose_stamped([0.6, 0.45, 0.3], "prrr_base", (3, 4))
+    np.testing.assert_allclose(pose_stamped_xy_yaw(data), [0.6, 0.45, 0.3], atol=1e-15)
+    for cut in range(len(data)):
+        with pytest.raises(MessageError, match="garbled PoseStamped"):
+            pose_stamped_xy_yaw(data[:cut])
+    with pytest.raises(MessageError, match="garbled PoseStamped"):
+        pose_stamped_xy_yaw(b"\x00\x07" + data[2:])

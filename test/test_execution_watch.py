@@ -16,7 +16,7 @@ from prrr_planner.core.execution.trajectory import JointTrajectory
 from prrr_planner.core.kinematics.robot import Robot
 from prrr_planner.nodes.cdr import encode_joint_state
 from prrr_planner.nodes.execution_watch import LATE, ExecutionWatch, Watched
-from prrr_planner.nodes.joint_state_inbox import JointStateInbox
+from prrr_planner.nodes.joint_state_inbox import KEPT, KNOWN_NAMES, JointStateInbox
 from prrr_planner.nodes.protocol import Execution
 
 ROBOT = Robot.from_yaml(ROBOT_YAML)
@@ -194,3 +194,32 @@ def test_joint_states_after_a_stalled_cycle_tell_nothing_until_the_lag_has_passe
     assert watch.confirm(sent, handover, 1.0, lambda: False) == expected
     late = expected == LATE
     assert (found[-1][1] is Execution.TAKEN_OVER_LATE) == late and tracker.sent is None
+
+
+def test_readings_are_the_window_whatever_the_order_of_the_arrival_times():
+    """Arrival times that go back now and then (another path through the network): still exactly the window."""
+    clock = FakeClock(T0)
+    inbox = JointStateInbox(NAMES, clock)
+    arrivals, early = [], {40: 25 * MS, 41: 5 * MS, 200: 45 * MS}
+    for k in range(3 * KEPT):
+        received = T0 + k * 10 * MS - early.get(k, 0)
+        inbox.put(state_bytes(received - MS, HOME + k * 1e-6), received_ns=received)
+        arrivals.append(received)
+        clock.ns = T0 + k * 10 * MS + 2 * MS
+        kept = arrivals[-KEPT:]
+        for max_age, window in ((0.3, 0.15), (0.05, None), (1.0, 0.0601)):
+            span = max_age if window is None else min(max_age, window)
+            expected = [r - MS for r in kept if clock.ns - r <= max_age * 1e9 and kept[-1] - r <= span * 1e9]
+            assert [r.stamp_ns for r in inbox.readings(max_age, window)] == expected
+    assert inbox.foreign == 0
+
+
+def test_joint_name_orders_are_remembered_boundedly():
+    inbox = JointStateInbox(NAMES, FakeClock(T0))
+    for k in range(3 * KNOWN_NAMES):                       # someone else's ever new names: never this robot's
+        inbox.put(state_bytes(T0 - 2 * MS, [0.0], names=(f"joint_{k}",)))
+    inbox.put(state_bytes(T0 - MS, np.r_[HOME[::-1], 7.0], names=(*NAMES[::-1], "gripper")))
+    readings = inbox.readings(1.0)
+    assert len(readings) == 1 and inbox.foreign == 3 * KNOWN_NAMES
+    np.testing.assert_array_equal(readings[0].positions, HOME)
+    assert len(inbox._orders) <= KNOWN_NAMES

@@ -4,13 +4,16 @@ A controller publishes joint states at 100 Hz or more; the planner needs them on
 (where is the robot, is it at rest) and while it confirms a take-over. So no callback runs for them:
 the messages wait in the subscription's history (KEEP_LAST, deep enough for the rest window) and
 :class:`JointStateInbox` takes them, as CDR bytes with their arrival time, when it is asked; it decodes
-only the ones it needs. It also estimates the clock offset: the smallest gap between a joint state's stamp
-(the controller's clock) and its arrival (the planner's clock) over the recent ones is the offset plus the
-shortest delivery time.
+only the ones it needs, each once, at the offsets of the robot's earlier ones
+(:class:`~prrr_planner.nodes.cdr.joint_state.JointStateDecoder`). It also estimates the clock offset:
+the smallest gap between a joint state's stamp (the controller's clock) and its arrival (the planner's
+clock) over the recent ones is the offset plus the shortest delivery time.
 """
 
 from __future__ import annotations
 
+import itertools
+import math
 import threading
 import time
 from collections import deque
@@ -20,12 +23,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from prrr_planner.core.execution.tracker import JointReading
-from prrr_planner.nodes.cdr import decode_joint_state
+from prrr_planner.nodes.cdr.joint_state import JointStateDecoder
 from prrr_planner.nodes.conversions import MessageError
 
 KEPT = 128                    # joint states kept (1.28 s at 100 Hz; the subscription's depth too)
 OFFSET_SAMPLES = 32           # the clock offset is estimated over this many of the newest
 POLL_S = 0.002                # while waiting for a joint state, look this often
+KNOWN_NAMES = 16              # joint name lists whose order is remembered
 
 
 @dataclass
@@ -54,11 +58,19 @@ class JointStateInbox:
         self._entries: deque[_Entry] = deque(maxlen=KEPT)
         self.cond = threading.Condition()
         self.foreign = 0              # joint states decoded that were not this robot's or unreadable
+        self._decode_bytes = JointStateDecoder()
+        self._orders: dict[tuple[str, ...], list[int] | None] = {}   # by a message's names: this robot's joints
+        # Appends until no entry arrived before the one kept ahead of it (0: the arrival times increase).
+        self._unsorted = 0
 
     def put(self, data: bytes, received_ns: int | None = None) -> None:
         """Keep a joint state's bytes and its arrival time (now if not given); nothing else."""
         entry = _Entry(data, self._clock() if received_ns is None else int(received_ns))
         with self.cond:
+            if self._entries and entry.received_ns < self._entries[-1].received_ns:
+                self._unsorted = KEPT             # until this one leaves the deque
+            elif self._unsorted:
+                self._unsorted -= 1
             self._entries.append(entry)
             self.cond.notify_all()
 
@@ -93,20 +105,35 @@ class JointStateInbox:
     def _reading(self, data: bytes) -> JointReading | None:
         """This robot's joints of a joint state (non-finite velocities count as absent); None if not its own."""
         try:
-            msg = decode_joint_state(data)
+            msg = self._decode_bytes.numbers(data)   # at the offsets of the last one: the names are not parsed again
         except MessageError:
             return None
         names = msg.names
-        if len(msg.position) != len(names) or not set(self.joint_names) <= set(names):
+        order = self._order(names)
+        if order is None or len(msg.position) != len(names):
             return None                          # someone else's joints
-        order = [names.index(n) for n in self.joint_names]
-        pos = msg.position[order]
-        if not np.all(np.isfinite(pos)):
+        # Six floats each: picked and checked in Python, one array made (numpy's per-call cost is the most here).
+        position = msg.position
+        pos = [position[i] for i in order]
+        if not all(map(math.isfinite, pos)):
             return None
-        vel = msg.velocity[order] if len(msg.velocity) == len(names) else None
-        if vel is not None and not np.all(np.isfinite(vel)):
-            vel = None                           # no velocity state interface: NaN, as joint_state_broadcaster
-        return JointReading(msg.stamp_ns, pos, vel)
+        vel = None
+        if len(msg.velocity) == len(names):
+            velocity = msg.velocity
+            vel = [velocity[i] for i in order]
+            # no velocity state interface: NaN, as joint_state_broadcaster (counts as absent)
+            vel = np.array(vel, dtype=np.float64) if all(map(math.isfinite, vel)) else None
+        return JointReading(msg.stamp_ns, np.array(pos, dtype=np.float64), vel)
+
+    def _order(self, names: tuple[str, ...]) -> list[int] | None:
+        """Where this robot's joints are among a message's ``names`` (None if some are not), remembered."""
+        order = self._orders.get(names, False)
+        if order is False:
+            if len(self._orders) >= KNOWN_NAMES:   # a stream of ever new names: forget, stay bounded
+                self._orders.clear()
+            order = [names.index(n) for n in self.joint_names] if set(self.joint_names) <= set(names) else None
+            self._orders[names] = order
+        return order
 
     def readings(self, max_age: float, window: float | None = None) -> list[JointReading]:
         """This robot's joint states received in the last ``max_age`` s, oldest first (empty if none).
@@ -119,8 +146,13 @@ class JointStateInbox:
             now = self._clock()
             newest = self._entries[-1].received_ns if self._entries else now
             span = max_age if window is None else min(max_age, window)
-            entries = [e for e in self._entries
-                       if now - e.received_ns <= max_age * 1e9 and newest - e.received_ns <= span * 1e9]
+            # now - received <= max_age and newest - received <= span, in integer ns (the differences are ints).
+            oldest = max(now - math.floor(max_age * 1e9), newest - math.floor(span * 1e9))
+            if self._unsorted:
+                entries = [e for e in self._entries if e.received_ns >= oldest]
+            else:                                 # in arrival order: from the newest back to the first too old
+                entries = list(itertools.takewhile(lambda e: e.received_ns >= oldest, reversed(self._entries)))
+                entries.reverse()
         return [r for r in map(self._decode, entries) if r is not None]
 
     def _fresh(self, max_age: float) -> bool:
@@ -160,7 +192,7 @@ class JointStateInbox:
         """
         self._pull()
         with self.cond:
-            entries = list(self._entries)[-OFFSET_SAMPLES:]
+            entries = list(itertools.islice(reversed(self._entries), OFFSET_SAMPLES))
         gaps = [e.received_ns - r.stamp_ns for e in entries if (r := self._decode(e)) is not None]
         return min(gaps) if gaps else None
 

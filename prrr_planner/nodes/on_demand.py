@@ -4,19 +4,23 @@ A 100 Hz stream that a node needs only now and then (the planner reads joint sta
 costs a Python callback per message through an executor, most of a robot's idle CPU. A subscription in an
 :class:`OnDemand` callback group is never put in the executor's wait set; DDS keeps its newest messages
 (KEEP_LAST, the QoS depth) and :func:`taker` takes them, with their arrival time, when asked. The take is
-rclpy's own (``Subscription.handle.take_message``, what the Jazzy executor calls).
+rclpy's own (``Subscription.handle.take_message``, what the Jazzy executor calls). :class:`LatestPose` reads
+the pose from the CDR bytes (:func:`pose_stamped_xy_yaw`): rclpy's deserialization builds a message object,
+a quarter of a millisecond of each path's robot state.
 """
 
 from __future__ import annotations
 
+import struct
+from typing import NamedTuple
+
 import numpy as np
-from geometry_msgs.msg import PoseStamped
 from rclpy.callback_groups import CallbackGroup
 from rclpy.exceptions import InvalidHandle
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
 
-from prrr_planner.nodes.conversions import yaw_from_quaternion
+from prrr_planner.nodes.cdr.base import _align, _body, _garbled, _need, _string
+from prrr_planner.nodes.conversions import MessageError, yaw_from_quaternion
 from prrr_planner.nodes.joint_state_inbox import KEPT
 
 ON_DEMAND = QoSProfile(depth=KEPT, reliability=ReliabilityPolicy.RELIABLE)   # the joint states' history
@@ -59,6 +63,29 @@ def taker(subscription):
     return take
 
 
+class _Quaternion(NamedTuple):
+    x: float
+    y: float
+    z: float
+    w: float
+
+
+def pose_stamped_xy_yaw(data) -> np.ndarray:
+    """(3,) x [m], y [m], yaw [rad] of serialized geometry_msgs/PoseStamped bytes (stamp and frame_id not kept).
+
+    The header (stamp, frame_id), then position x, y, z and orientation x, y, z, w: seven float64 from
+    the next multiple of 8. Raises MessageError for garbled or truncated bytes.
+    """
+    what = "PoseStamped"
+    e, body = _body(data, what)
+    with _garbled(what):
+        _need(body, 8, what)
+        off = _align(_string(body, 8, e, what)[1], 8)      # the frame_id as every decoder checks it
+        _need(body, off + 56, what)
+        x, y, _z, qx, qy, qz, qw = struct.unpack_from(e + "7d", body, off)
+    return np.array([x, y, yaw_from_quaternion(_Quaternion(qx, qy, qz, qw))])
+
+
 class LatestPose:
     """The newest ``geometry_msgs/PoseStamped`` of an on-demand raw subscription, as (3,) x, y, yaw when asked."""
 
@@ -73,8 +100,7 @@ class LatestPose:
         if self._data is None:
             return None
         try:
-            msg = deserialize_message(self._data, PoseStamped)
-        except Exception:                         # someone else's garbage on the topic: no pose, not fatal
+            pose = pose_stamped_xy_yaw(self._data)
+        except MessageError:                      # someone else's garbage on the topic: no pose, not fatal
             return None
-        pose = np.array([msg.pose.position.x, msg.pose.position.y, yaw_from_quaternion(msg.pose.orientation)])
-        return pose if np.all(np.isfinite(pose)) else None
+        return pose if np.isfinite(pose).all() else None

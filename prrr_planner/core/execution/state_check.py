@@ -15,10 +15,12 @@ velocity field alone (a nonzero finite velocity does prove motion).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from .timeline import Timeline
+from .timeline_compiled import swept_distance
 
 LAG_SAMPLES = 7              # samples of the commanded motion over the lag window
 REST_SPEED = 1e-9            # m/s, rad/s: a finite velocity above this proves the robot moves
@@ -67,13 +69,23 @@ class StateCheck:
             raise ValueError("StateCheck needs tolerance > 0, lag_ns >= 0 and rest_window_ns > 0")
 
 
+@lru_cache(maxsize=8)
+def _lag_offsets(lag_ns: int) -> np.ndarray:
+    """(LAG_SAMPLES,) int64 offsets of the lag window's samples from a reading's stamp, ns (read-only)."""
+    offsets = np.linspace(-lag_ns, lag_ns // 2, LAG_SAMPLES).astype(np.int64)
+    offsets.flags.writeable = False
+    return offsets
+
+
 def deviation(timeline: Timeline, reading: JointReading, lag_ns: int) -> float:
     """Largest distance (m, rad) of ``reading``'s positions to the range its timeline swept in the lag window.
 
     The window runs from ``lag_ns`` before the reading's stamp to ``lag_ns / 2`` after it.
     """
-    times = reading.stamp_ns + np.linspace(-lag_ns, lag_ns // 2, LAG_SAMPLES).astype(np.int64)
-    commanded = np.array([s.positions for s in timeline.sample_many(times)])
+    times = reading.stamp_ns + _lag_offsets(int(lag_ns))
+    commanded = timeline.positions_many(times)
+    if timeline.compiled:
+        return float(swept_distance(commanded, np.ascontiguousarray(reading.positions, dtype=np.float64)))
     low, high = commanded.min(axis=0), commanded.max(axis=0)
     return float(np.max(np.maximum(low - reading.positions, reading.positions - high).clip(min=0.0)))
 

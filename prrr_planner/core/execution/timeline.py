@@ -8,16 +8,22 @@ robot holds it. The controller executes a :class:`Timeline`; the
 planner keeps a copy of the same timeline (the trajectories it sent) to know the state the robot will
 have when its next trajectory takes over. Both sample it with the same code, so they agree exactly.
 Times are integer nanoseconds (ROS time), so that differences of absolute times lose no precision.
+With numba, a segment is sampled by the kernels of :mod:`.timeline_compiled` (bit for bit the numpy
+reference, :meth:`JointTrajectory.sample`, which ``compiled=False`` runs).
 """
 
 from __future__ import annotations
 
+import math
 from bisect import bisect_right
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
-from .trajectory import JointTrajectory
+from ..jit import use_compiled
+from .timeline_compiled import QUINTIC, positions_at, states_at
+from .trajectory import JointSample, JointTrajectory
 
 
 @dataclass(frozen=True)
@@ -26,6 +32,36 @@ class Segment:
 
     start_ns: int
     trajectory: JointTrajectory
+
+    @cached_property
+    def kernel_arrays(self) -> tuple | None:
+        """(times, positions, velocities, accelerations, degree) as the kernels take them; None below 2 waypoints.
+
+        Contiguous float64 (one compiled specialization); velocities and accelerations are the positions
+        where the trajectory has none (unread at degree 1 and 3).
+        """
+        traj = self.trajectory
+        if len(traj.times) < 2:
+            return None
+        positions = np.ascontiguousarray(traj.positions, dtype=np.float64)
+        degree = 1 if traj.velocities is None else (3 if traj.accelerations is None else QUINTIC)
+        velocities = positions if degree == 1 else np.ascontiguousarray(traj.velocities, dtype=np.float64)
+        accelerations = positions if degree < QUINTIC else np.ascontiguousarray(traj.accelerations, dtype=np.float64)
+        return np.ascontiguousarray(traj.times, dtype=np.float64), positions, velocities, accelerations, degree
+
+    def sample(self, t: np.ndarray, compiled: bool) -> JointSample:
+        """``trajectory.sample(t)``, t (n,) s from ``start_ns``; by :func:`~.timeline_compiled.states_at` if compiled.
+
+        The kernel takes the quintic; straight lines, cubics and a single waypoint are sampled by numpy.
+        """
+        arrays = self.kernel_arrays if compiled else None
+        if arrays is None or arrays[4] != QUINTIC:
+            return self.trajectory.sample(t)
+        n = len(t)
+        pos, vel, acc = np.empty((n, 6)), np.empty((n, 6)), np.empty((n, 6))
+        seg = np.empty(n, dtype=np.int64)
+        states_at(*arrays[:4], np.ascontiguousarray(t, dtype=np.float64), pos, vel, acc, seg)
+        return JointSample(pos, vel, seg, acc)
 
 
 @dataclass(frozen=True)
@@ -59,9 +95,13 @@ class TimelineSample:
         traj, i = self.segment.trajectory, self.waypoint
         if self.finished or len(traj.times) < 2:
             return traj.poses[-1].copy(), 0.0
-        s = min(max((self.t - traj.times[i]) / (traj.times[i + 1] - traj.times[i]), 0.0), 1.0)
-        d = traj.poses[i + 1] - traj.poses[i]
-        return traj.poses[i] + s * d, float(np.linalg.norm(d * [1.0, 1.0, characteristic_length]))
+        t0, t1 = float(traj.times[i]), float(traj.times[i + 1])
+        s = min(max((self.t - t0) / (t1 - t0), 0.0), 1.0)
+        p0 = traj.poses[i]
+        d = traj.poses[i + 1] - p0
+        x, y, z = float(d[0]), float(d[1]), float(d[2]) * characteristic_length
+        # np.linalg.norm's own sum (sqrt of the dot product, in this order), without its overhead.
+        return p0 + s * d, math.sqrt(x * x + y * y + z * z)
 
     @property
     def finished(self) -> bool:
@@ -75,11 +115,13 @@ class Timeline:
     Parameters
     ----------
     positions : (6,) the joint state held before the first trajectory.
+    compiled : sample by the compiled kernels (None: when numba is available; False: the numpy reference).
     """
 
-    def __init__(self, positions):
+    def __init__(self, positions, compiled: bool | None = None):
         self._hold = np.array(positions, dtype=np.float64).reshape(6)
         self._segments: list[Segment] = []
+        self.compiled = use_compiled(compiled)
 
     @property
     def segments(self) -> tuple[Segment, ...]:
@@ -87,7 +129,7 @@ class Timeline:
 
     def copy(self) -> Timeline:
         """An independent copy (segments are immutable and shared)."""
-        other = Timeline(self._hold)
+        other = Timeline(self._hold, self.compiled)
         other._segments = list(self._segments)
         return other
 
@@ -119,7 +161,7 @@ class Timeline:
         if current is None:
             return TimelineSample(self._hold.copy(), np.zeros(6), None, 0, 0.0)
         t = (int(t_ns) - current.start_ns) * 1e-9
-        js = current.trajectory.sample(t)
+        js = current.sample(np.array([t]), self.compiled)
         acc = np.zeros(6) if js.accelerations is None else js.accelerations[0]
         return TimelineSample(js.positions[0], js.velocities[0], current, int(js.segment[0]), t, acc)
 
@@ -137,10 +179,36 @@ class Timeline:
                 continue
             seg = self._segments[k]
             t = np.array([(times_ns[i] - seg.start_ns) * 1e-9 for i in rows])
-            js = seg.trajectory.sample(t)
+            js = seg.sample(t, self.compiled)
             acc = np.zeros((len(rows), 6)) if js.accelerations is None else js.accelerations
             for n, i in enumerate(rows):
                 out[i] = TimelineSample(js.positions[n], js.velocities[n], seg, int(js.segment[n]), float(t[n]), acc[n])
+        return out
+
+    def positions_many(self, times_ns) -> np.ndarray:
+        """(n, 6) the positions of :meth:`sample_many` at ``times_ns`` (n,), without the rest of the samples.
+
+        What the plausibility check of a joint state reads; compiled, one kernel call per segment.
+        """
+        if not self.compiled:
+            return np.array([s.positions for s in self.sample_many(times_ns)]).reshape(-1, 6)
+        at = np.asarray(times_ns, dtype=np.int64).reshape(-1)
+        starts = [s.start_ns for s in self._segments]
+        index = [bisect_right(starts, int(t)) - 1 for t in at]
+        out = np.empty((len(at), 6))
+        lo = 0
+        while lo < len(at):                       # runs of times on one segment (one run when increasing)
+            k, hi = index[lo], lo + 1
+            while hi < len(at) and index[hi] == k:
+                hi += 1
+            arrays = None if k < 0 else self._segments[k].kernel_arrays
+            if k < 0:
+                out[lo:hi] = self._hold
+            elif arrays is None:                  # a single waypoint: held
+                out[lo:hi] = self._segments[k].trajectory.positions[0]
+            else:
+                positions_at(*arrays, self._segments[k].start_ns, at[lo:hi], out[lo:hi])
+            lo = hi
         return out
 
     def at_rest_after(self, t_ns: int) -> bool:

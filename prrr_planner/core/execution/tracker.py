@@ -23,7 +23,10 @@ from enum import Enum
 
 import numpy as np
 
+from ..jit import use_compiled
+from ..kinematics.geometry import kernel_geometry
 from ..kinematics.robot import Robot
+from . import timeline_compiled
 from .state import RobotState
 from .state_check import JointReading, StateCheck, deviation, rest_evidence
 from .timeline import Timeline
@@ -65,15 +68,21 @@ class Tracker:
     ----------
     robot : the robot model (forward kinematics of the states sampled).
     check : how far joint states may be from the commanded motion, and how rest is told.
+    compiled : sample the timeline and assemble its states by the compiled kernels (None: when numba is
+        available; False: the numpy reference, which they equal bit for bit).
 
     Notes
     -----
     Not thread-safe: one planning thread uses it.
     """
 
-    def __init__(self, robot: Robot, check: StateCheck | None = None):
+    def __init__(self, robot: Robot, check: StateCheck | None = None, compiled: bool | None = None):
         self.robot = robot
         self.check = StateCheck() if check is None else check
+        self.compiled = use_compiled(compiled)
+        self._geometry = kernel_geometry(robot) if self.compiled else None
+        if self.compiled:
+            timeline_compiled.warm_up()                # here, not at the first path
         self._timeline: Timeline | None = None        # what the robot follows, as far as the joint states tell
         self._unconfirmed: Timeline | None = None     # with a trajectory never seen executed or not
         self._unconfirmed_end_ns = 0
@@ -115,11 +124,9 @@ class Tracker:
             raise StateUnknown(f"not enough joint states yet to tell that the robot is at rest (it takes "
                                f"{self.check.rest_window_ns / 1e9:g} s of them)")
         pos = reading.positions
-        fk = self.robot.forward_kinematics(pos[3:], pos[:3], self._hold_pose if reading.pose is None else reading.pose)
-        if not fk.converged:
-            raise StateUnknown("the robot's joint state cannot be assembled by forward kinematics")
-        self._timeline, self._unconfirmed = Timeline(pos), None     # at rest: it stays there until commanded
-        self._hold_pose = fk.pose
+        pose = self._assemble(pos, self._hold_pose if reading.pose is None else reading.pose)
+        self._timeline, self._unconfirmed = Timeline(pos, self.compiled), None   # at rest: held until commanded
+        self._hold_pose = pose
         return self._timeline
 
     def unconfirmed_runs(self, reading: JointReading) -> bool:
@@ -139,12 +146,23 @@ class Tracker:
             raise StateUnknown("the robot's state is not known yet (no joint state matched)")
         sample = self._timeline.sample(at_ns)
         near = sample.between_waypoints(self.robot.config.characteristic_length)
-        fk = self.robot.forward_kinematics(sample.positions[3:], sample.positions[:3],
-                                           self._hold_pose if near is None else near[0])
-        if not fk.converged:
-            raise StateUnknown("the robot's joint state cannot be assembled by forward kinematics")
+        pose = self._assemble(sample.positions, self._hold_pose if near is None else near[0])
         running = None if sample.segment is None or sample.finished else sample.segment.trajectory
-        return RobotState(fk.pose, sample.positions, sample.velocities, sample.accelerations, running, sample.t)
+        return RobotState(pose, sample.positions, sample.velocities, sample.accelerations, running, sample.t)
+
+    def _assemble(self, joints: np.ndarray, guess) -> np.ndarray:
+        """(3,) platform pose of ``joints`` (6,) by forward kinematics from ``guess`` (3,); StateUnknown if it fails."""
+        if self.compiled:
+            converged, x, y, phi = timeline_compiled.assemble(np.ascontiguousarray(joints, dtype=np.float64),
+                                                              float(guess[0]), float(guess[1]), float(guess[2]),
+                                                              self._geometry)
+            pose = np.array([x, y, phi])
+        else:
+            fk = self.robot.forward_kinematics(joints[3:], joints[:3], guess)
+            converged, pose = fk.converged, fk.pose
+        if not converged:
+            raise StateUnknown("the robot's joint state cannot be assembled by forward kinematics")
+        return pose
 
     def send(self, stamp_ns: int, takeover_ns: int, trajectory: JointTrajectory, forget_before_ns: int) -> None:
         """Record ``trajectory`` (time 0 at ``stamp_ns``; new from ``takeover_ns``) until it is judged.
