@@ -37,7 +37,7 @@ class RobotState:
     def __post_init__(self):
         for name, shape in (("pose", (3,)), ("joints", (6,)), ("velocities", (6,)), ("accelerations", (6,))):
             value = np.asarray(getattr(self, name), dtype=np.float64)
-            if value.shape != shape or not np.all(np.isfinite(value)):
+            if value.shape != shape or not np.isfinite(value).all():     # the method: np.all's dispatch costs more
                 raise ValueError(f"RobotState.{name} must be {shape} finite values; got {value!r}")
             object.__setattr__(self, name, value)
 
