@@ -14,7 +14,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from prrr_planner.core.execution.hardware import MODELS, HardwareConfig
-from prrr_planner.core.execution.jtc import Constraints, JointConstraints, JtcParams
+from prrr_planner.core.execution.jtc_validation import Constraints, JointConstraints, JtcParams
 from prrr_planner.nodes.common import Param
 
 MS = 1_000_000

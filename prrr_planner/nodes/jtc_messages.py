@@ -1,17 +1,18 @@
 """A received trajectory_msgs/JointTrajectory as the JTC model's message: every field as given, nothing refused.
 
-joint_trajectory_controller validates a message itself (:func:`~prrr_planner.core.execution.jtc.validate`);
-this edge only decodes: names in the message's order, per point the four fields as given (empty where
-absent), ``time_from_start`` and the header stamp as exact nanoseconds. NaN, out-of-limit values and
-duplicate names pass through, as they reach a real JTC. Undecodable bytes and more points than
-``max_points`` raise :class:`~prrr_planner.nodes.conversions.MessageError`.
+joint_trajectory_controller validates a message itself
+(:func:`~prrr_planner.core.execution.jtc_validation.validate`); this edge only decodes: names in the
+message's order, per point the four fields as given (empty where absent), ``time_from_start`` and the
+header stamp as exact nanoseconds. NaN, out-of-limit values and duplicate names pass through, as they
+reach a real JTC. Undecodable bytes and more points than ``max_points`` raise
+:class:`~prrr_planner.nodes.conversions.MessageError`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from prrr_planner.core.execution.jtc import JointTrajectory
+from prrr_planner.core.execution.jtc_validation import JointTrajectory
 from prrr_planner.core.execution.spline import TrajectoryPoint
 from prrr_planner.nodes.cdr import decode_trajectory_arrays
 from prrr_planner.nodes.protocol import NS_PER_S
