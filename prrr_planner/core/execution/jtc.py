@@ -75,6 +75,11 @@ class JointTrajectoryController:
     what it logged; ``holding`` is ``rt_is_holding_``. After each update, ``taken_over`` is the message that
     update took over (None if it kept the running one) and ``past_last_point`` whether its command was
     sampled past the running trajectory's last point (what a diagnostic calls "done").
+
+    At rest an update is computed once: after an update that wrote the held last point from a reading,
+    with nothing but time left to change (no new message, no command timeout or goal time running), the
+    next update on a reading bit for bit the same gives the same state, error and command, so it only
+    advances the clocks (:meth:`_update_at_rest`).
     """
 
     def __init__(self, params: JtcParams):
@@ -124,6 +129,7 @@ class JointTrajectoryController:
         self._last_update_ns = now_ns
         self.taken_over: JointTrajectory | None = None
         self.past_last_point = True
+        self._at_rest = False
         self.cmd_timeout = 0.0
         if self.params.cmd_timeout > 0.0:
             if self.params.cmd_timeout > self.goal_time_tolerance:
@@ -153,6 +159,9 @@ class JointTrajectoryController:
         period_ns = now_ns - self._last_update_ns
         self._last_update_ns = now_ns
         self.taken_over = None
+        if self._at_rest and self._update_at_rest(period_ns, now_ns, state):
+            return self.command
+        self._at_rest = False
         if self._latest is not self._source:
             self._source = self.taken_over = self._latest
             prepared = self._prepared
@@ -183,16 +192,44 @@ class JointTrajectoryController:
         self.past_last_point = ahead.valid and ahead.end_index == len(traj.points)
         if not ahead.valid:
             return self._unchanged()
-        violated, within_goal_time = self._check(now_ns, ahead, first_sample)
+        violated, within_goal_time, timed = self._check(now_ns, ahead, first_sample)
         if violated or not within_goal_time:
             return self._unchanged()
         self.command = self._write(ahead.point)
         self.last_commanded_state = ahead.point
         self.last_commanded_time_ns = now_ns
+        # Both samples past the last point (the held end, ``Trajectory``'s one ``_after_last``), and
+        # nothing that acts on time alone: the next update at the same reading repeats this one.
+        self._at_rest = desired.end_index == len(traj.points) and self.past_last_point and not timed
         return self.command
 
-    def _check(self, now_ns: int, ahead: TrajectorySample, first_sample: bool) -> tuple[bool, bool]:
-        """Timeout and tolerances of this cycle; requests the hold JTC requests. (violated, within goal time)."""
+    def _update_at_rest(self, period_ns: int, now_ns: int, state) -> bool:
+        """The update after one at rest, if the same: no new message, time not back, the same reading.
+
+        Then :meth:`update` would sample the held end twice again (the clock only moves on past the last
+        point), compute the same error from the same reading and write the same command; what changes is
+        the time (``traj_time_``, the last command's time). Returns False when the full update must run.
+        """
+        if self._latest is not self._source or period_ns < 0:
+            return False
+        current = self.state_current
+        if np.asarray(state.positions, float).tobytes() != current.positions.tobytes():
+            return False
+        if self.has_velocity_state and np.asarray(state.velocities, float).tobytes() != current.velocities.tobytes():
+            return False
+        if self.has_acceleration_state and (np.asarray(state.accelerations, float).tobytes()
+                                            != current.accelerations.tobytes()):
+            return False
+        self.traj_time_ns += period_ns
+        self.last_commanded_time_ns = now_ns
+        return True
+
+    def _check(self, now_ns: int, ahead: TrajectorySample, first_sample: bool) -> tuple[bool, bool, bool]:
+        """Timeout and tolerances of this cycle; requests the hold JTC requests.
+
+        Returns (violated, within goal time, timed): ``timed`` when a later update could act on time
+        alone at the same reading (the command timeout, or a goal not met within ``goal_time``).
+        """
         traj = self.trajectory
         before_last_point = ahead.end_index != len(traj.points)
         segment_ns = traj.start_ns + traj.points[ahead.start_index].time_from_start_ns
@@ -204,13 +241,14 @@ class JointTrajectoryController:
         pos_err = np.abs(self.state_error.positions)
         vel = self.state_error.velocities
         vel_err = np.abs(vel) if vel.size else np.zeros(self.dof)
-        violated, within_goal_time = False, True
+        violated, within_goal_time, timed = False, True, False
         if (before_last_point or first_sample) and not self.holding:
             violated = bool(np.any((self.path_tolerance > 0.0) & (pos_err > self.path_tolerance)))
         if not before_last_point and not self.holding:
             stopped = self.params.constraints.stopped_velocity_tolerance
             outside = np.any((self.goal_tolerance > 0.0) & (pos_err > self.goal_tolerance)) or (
                 stopped > 0.0 and np.any(vel_err > stopped))
+            timed = self.cmd_timeout > 0.0 or bool(outside and self.goal_time_tolerance != 0.0)
             if outside and self.goal_time_tolerance != 0.0 and time_difference > self.goal_time_tolerance:
                 within_goal_time = False
         if violated:
@@ -219,7 +257,7 @@ class JointTrajectoryController:
         elif not before_last_point and not within_goal_time:
             self.log.append(LogLine(now_ns, "ERROR", "Exceeded goal_time_tolerance: holding position..."))
             self._latest = self._hold_message()
-        return violated, within_goal_time
+        return violated, within_goal_time, timed
 
     # -- JTC's helpers ---------------------------------------------------------------------------------------
 
