@@ -110,6 +110,8 @@ class ControllerNode(Node):
         self.settings = controller_settings(values, names)
         self._offset_ns = int(round(values["clock_offset_ms"] * MS))
         self._delay_ns = int(round(values["receipt_delay_ms"] * MS))
+        self._frame = values["frame_id"]
+        self._ros_clock = self.get_clock().handle   # rcl's clock: ROS time without rclpy's Time object per tick
         self._start_execution(values)
 
         self.diagnostics = Diagnostics(self, robot_id(self, values["robot_id"]))
@@ -131,6 +133,7 @@ class ControllerNode(Node):
         self._setup = SetupWatch(self, list(PARAMETERS) + list(constraints))
         self.create_timer(1.0, self._diagnose)
         self.add_on_set_parameters_callback(self._on_parameters)
+        self.add_post_set_parameters_callback(self._on_parameters_set)
         self._publish_markers()
         for line in self.jtc.log:              # on_activate's warnings (cmd_timeout vs goal_time)
             self.get_logger().warning(line.text)
@@ -161,12 +164,15 @@ class ControllerNode(Node):
         self.accepted = self.refused = self.executed = 0
         self._ticks = 0
         self._max_error = 0.0
+        self._error_seen = None                      # the JTC state error _max_error has seen last
+        self._unmoved = None                         # hardware positions' bits equal to the followed joints
         self._states_key = self._pose_key = None     # what the cached encoded messages hold
         self._rest_every = max(int(round(self.settings.jtc.update_rate / POSE_REST_RATE_HZ)), 1)
 
     def _now_ns(self) -> int:
         """The controller's clock: ROS time + ``clock_offset_ms``."""
-        return self.get_clock().now().nanoseconds + getattr(self, "_offset_ns", 0)
+        with self._ros_clock:
+            return self._ros_clock.get_now().nanoseconds + self._offset_ns
 
     def _on_parameters(self, params) -> SetParametersResult:
         for p in params:
@@ -176,12 +182,17 @@ class ControllerNode(Node):
                 self.diagnostics.report(protocol.EXECUTION_STATUS, "warn", f"parameter change refused: {reason}",
                                         self._values())
                 return SetParametersResult(successful=False, reason=reason)
-        for p in params:                       # ranges are checked by rclpy before this callback
+        return SetParametersResult(successful=True)
+
+    def _on_parameters_set(self, params) -> None:
+        """The runtime parameters the cycle reads, once rclpy has set them (ranges checked by rclpy)."""
+        for p in params:
             if p.name == "clock_offset_ms":
                 self._offset_ns = int(round(p.value * MS))
             elif p.name == "receipt_delay_ms":
                 self._delay_ns = int(round(p.value * MS))
-        return SetParametersResult(successful=True)
+            elif p.name == "frame_id":
+                self._frame = p.value
 
     # -- trajectories -------------------------------------------------------------------------------
     def _on_trajectory(self, data: bytes) -> None:
@@ -214,6 +225,8 @@ class ControllerNode(Node):
                                 {**self._values(), **protocol.refused_values(key)})
 
     def _due(self, now: int) -> list[Received]:
+        if not self._received:                 # the usual tick: nothing handed over (a later one waits a tick)
+            return []
         with self._lock:
             due = [r for r in self._received if r.receipt_ns <= now]
             if due:
@@ -228,7 +241,7 @@ class ControllerNode(Node):
             elif self.jtc.taken_over is r.msg:
                 self.accepted += 1
                 self.running, self._done, self._ending, self._problem_reported = r, False, False, False
-                self.state, self.reason, self._max_error = "executing", "", 0.0
+                self.state, self.reason, self._max_error, self._error_seen = "executing", "", 0.0, None
                 self.monitor.reset_figures()
                 self.diagnostics.report(protocol.EXECUTION_STATUS, "ok", f"accepted {len(r.msg.points)} points, "
                                         "replaces the running trajectory", {
@@ -244,14 +257,15 @@ class ControllerNode(Node):
     def _tick_loop(self) -> None:
         """Tick at ``update_rate`` on the monotonic clock until the node is destroyed (late ticks are not repeated)."""
         period, due = 1.0 / self.settings.jtc.update_rate, time.monotonic()
-        while not self._stop.is_set():
+        stop, monotonic, sleep = self._stop, time.monotonic, time.sleep
+        while not stop.is_set():
             due += period
-            left = due - time.monotonic()
+            left = due - monotonic()
             if left > 0.0:
-                self._stop.wait(left)
-            else:
-                due = time.monotonic()          # behind (a loaded machine): the next tick is one period on
-            if self._stop.is_set() or not self.context.ok():
+                sleep(left)                     # not stop.wait: a plain sleep costs the idle tick less; a stop
+            else:                               # is seen within one period
+                due = monotonic()               # behind (a loaded machine): the next tick is one period on
+            if stop.is_set() or not self.context.ok():
                 return
             try:
                 self._tick()
@@ -264,23 +278,30 @@ class ControllerNode(Node):
     def _tick(self) -> None:
         now = self._now_ns()
         due = self._due(now)
-        cycle = self.loop.cycle(now, [(r.receipt_ns, r.msg, r.prepared) for r in due])
-        refusals = sum(not v.ok for v in cycle.validations)
-        update_lines = self.jtc.log[refusals:]          # receive logged the refusals first, update the rest
-        self.jtc.log.clear()
-        if self.jtc.taken_over is not None and not any(r.msg is self.jtc.taken_over for r in due):
-            self.running = None                          # JTC's own hold (a violation or a timeout)
-        self._answer(due, cycle.validations, now)
-        for line in update_lines:
-            self._report_line(line)
-        if self.running is not None:
-            self._max_error = max(self._max_error, float(np.abs(self.jtc.state_error.positions).max()))
+        jtc = self.jtc
+        cycle = self.loop.cycle(now, [(r.receipt_ns, r.msg, r.prepared) for r in due] if due else ())
+        if due or jtc.log or jtc.taken_over is not None:      # else nothing to answer or report
+            self._report_update(due, cycle.validations, now)
+        if self.running is not None and jtc.state_error is not self._error_seen:   # the same one at rest
+            self._error_seen = jtc.state_error
+            self._max_error = max(self._max_error, float(np.abs(jtc.state_error.positions).max()))
         moved = self._follow()
         self._report_done()
         self._publish_states(now)
         self._ticks += 1
         if moved and self._ticks % max(int(round(self.settings.jtc.update_rate / MARKER_RATE_HZ)), 1) == 0:
             self._publish_markers()
+
+    def _report_update(self, due: list[Received], validations, now: int) -> None:
+        """This update's answers to the messages that reached it, and JTC's update-time lines."""
+        refusals = sum(not v.ok for v in validations)
+        update_lines = self.jtc.log[refusals:]          # receive logged the refusals first, update the rest
+        self.jtc.log.clear()
+        if self.jtc.taken_over is not None and not any(r.msg is self.jtc.taken_over for r in due):
+            self.running = None                          # JTC's own hold (a violation or a timeout)
+        self._answer(due, validations, now)
+        for line in update_lines:
+            self._report_line(line)
 
     def _report_done(self) -> None:
         """"trajectory done" at the first reading after the last point was commanded (the pose is the end's)."""
@@ -302,9 +323,15 @@ class ControllerNode(Node):
 
     def _follow(self) -> bool:
         """The platform at the hardware's true positions (skipped when they did not change); whether they moved."""
-        joints = self.hardware.positions[self.settings.order]
-        if np.array_equal(joints, self.monitor.joints):
+        positions = self.hardware.positions
+        seen = positions.tobytes()
+        if seen == self._unmoved:              # the same bits as when they last equalled the followed joints
             return False
+        joints = positions[self.settings.order]
+        if np.array_equal(joints, self.monitor.joints):
+            self._unmoved = seen
+            return False
+        self._unmoved = None                   # the followed joints change (or FK fails): compare again
         followed = self.monitor.follow(joints)
         self.pose = followed.pose
         if followed.problem and not self._problem_reported:
@@ -325,7 +352,7 @@ class ControllerNode(Node):
             self._states_key = key
             self._states_bytes = encode_joint_state(js.name, js.position, js.velocity, "", (sec, nanosec), js.effort)
         self.pub_joints.publish(restamp(self._states_bytes, sec, nanosec))
-        frame = self.get_parameter("frame_id").value
+        frame = self._frame
         key = (self.pose.tobytes(), frame)
         if key != self._pose_key:
             self._pose_key, self._pose_bytes = key, encode_pose_stamped(self.pose, frame)
@@ -335,7 +362,7 @@ class ControllerNode(Node):
 
     def _publish_markers(self) -> None:
         joints = self.hardware.positions[self.settings.order]
-        self.pub_markers.publish(robot_markers(self.robot, self.pose, joints, self.get_parameter("frame_id").value,
+        self.pub_markers.publish(robot_markers(self.robot, self.pose, joints, self._frame,
                                                self.get_clock().now().to_msg()))
 
     # -- diagnostics ------------------------------------------------------------------------------------

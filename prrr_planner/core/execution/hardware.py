@@ -103,6 +103,8 @@ class Hardware:
         self._target = self.positions.copy()
         self._velocity_command: np.ndarray | None = None
         self._rng = rng
+        self._lag, self._mock, self._has_velocity = config.model == "lag", config.model == "mock", config.has_velocity
+        self._noisy = config.position_noise > 0.0 or config.velocity_noise > 0.0
         self.last_reading: StateReading | None = None
 
     def write(self, command) -> None:
@@ -115,13 +117,14 @@ class Hardware:
 
     def read(self, now_ns: int) -> StateReading:
         """Advance the joint to ``now_ns`` under the held command and read the state interfaces."""
-        dt = (int(now_ns) - self._time_ns) / 1e9
-        self._time_ns = int(now_ns)
-        cfg = self.config
-        if cfg.model == "lag":
+        now_ns = int(now_ns)
+        dt = (now_ns - self._time_ns) / 1e9
+        self._time_ns = now_ns
+        if self._lag:
+            tau = self.config.time_constant
             if dt > 0.0:
-                self.positions = self._target + (self.positions - self._target) * np.exp(-dt / cfg.time_constant)
-            self.velocities = (self._target - self.positions) / cfg.time_constant
+                self.positions = self._target + (self.positions - self._target) * np.exp(-dt / tau)
+            self.velocities = (self._target - self.positions) / tau
         else:
             previous = self.positions
             self.positions = self._target.copy()
@@ -131,13 +134,15 @@ class Hardware:
                 self.velocities = (self.positions - previous) / dt
         positions = self.positions.copy()
         velocities = None
-        if cfg.has_velocity:
-            velocities = np.zeros_like(positions) if cfg.model == "mock" else self.velocities.copy()
-        if cfg.position_noise > 0.0:
-            positions = positions + self._rng.normal(0.0, cfg.position_noise, positions.shape)
-        if velocities is not None and cfg.velocity_noise > 0.0:
-            velocities = velocities + self._rng.normal(0.0, cfg.velocity_noise, velocities.shape)
-        self.last_reading = StateReading(int(now_ns), positions, velocities)
+        if self._has_velocity:
+            velocities = np.zeros_like(positions) if self._mock else self.velocities.copy()
+        if self._noisy:
+            cfg = self.config
+            if cfg.position_noise > 0.0:
+                positions = positions + self._rng.normal(0.0, cfg.position_noise, positions.shape)
+            if velocities is not None and cfg.velocity_noise > 0.0:
+                velocities = velocities + self._rng.normal(0.0, cfg.velocity_noise, velocities.shape)
+        self.last_reading = StateReading(now_ns, positions, velocities)
         return self.last_reading
 
     def command_interfaces(self) -> CommandInterfaces:
@@ -202,7 +207,8 @@ class ControlLoop:
         Receipt times are the controller's clock when each message reached it (at or before ``now_ns``);
         the cycle time need not be a multiple of the period (a node ticking on a real clock).
         """
-        validations = tuple(self.controller.receive(item[1], int(item[0]), *item[2:]) for item in messages)
+        receive = self.controller.receive
+        validations = tuple(receive(item[1], int(item[0]), *item[2:]) for item in messages) if messages else ()
         self.time_ns = int(now_ns)
         reading = self.hardware.read(self.time_ns)
         command = self.controller.update(self.time_ns, reading)
