@@ -59,7 +59,10 @@ class HardwareConfig:
 
 @dataclass(frozen=True, eq=False)
 class StateReading:
-    """The state interfaces at one read: (n,) positions, (n,) velocities or None without the interface."""
+    """The state interfaces at one read: (n,) positions, (n,) velocities or None without the interface.
+
+    The arrays are read-only: readings at rest share them (:meth:`Hardware.read`).
+    """
 
     time_ns: int
     positions: np.ndarray
@@ -89,6 +92,9 @@ class Hardware:
     """One hardware model: :meth:`write` commands, :meth:`read` the state interfaces at a time.
 
     ``positions`` and ``velocities`` are the joint's true state (what a perfect sensor would read).
+    At rest a reading is computed once: after a read that left the joint where it was (and, for
+    ``lag``, at the command), the next read under a command bit for bit the same gives the same
+    state, so only its time changes (:meth:`_still`).
     """
 
     def __init__(self, config: HardwareConfig, names, initial_positions, start_ns: int,
@@ -105,6 +111,7 @@ class Hardware:
         self._rng = rng
         self._lag, self._mock, self._has_velocity = config.model == "lag", config.model == "mock", config.has_velocity
         self._noisy = config.position_noise > 0.0 or config.velocity_noise > 0.0
+        self._settled: tuple | None = None      # the command's bits under which the joint rests, if it does
         self.last_reading: StateReading | None = None
 
     def write(self, command) -> None:
@@ -120,13 +127,17 @@ class Hardware:
         now_ns = int(now_ns)
         dt = (now_ns - self._time_ns) / 1e9
         self._time_ns = now_ns
+        if self._settled is not None and self._settled == self._command_bits():
+            last = self.last_reading                 # at rest: the same state, read at another time
+            self.last_reading = StateReading(now_ns, last.positions, last.velocities)
+            return self.last_reading
+        previous = self.positions
         if self._lag:
             tau = self.config.time_constant
             if dt > 0.0:
                 self.positions = self._target + (self.positions - self._target) * np.exp(-dt / tau)
             self.velocities = (self._target - self.positions) / tau
         else:
-            previous = self.positions
             self.positions = self._target.copy()
             if self._velocity_command is not None:
                 self.velocities = self._velocity_command.copy()
@@ -142,8 +153,29 @@ class Hardware:
                 positions = positions + self._rng.normal(0.0, cfg.position_noise, positions.shape)
             if velocities is not None and cfg.velocity_noise > 0.0:
                 velocities = velocities + self._rng.normal(0.0, cfg.velocity_noise, velocities.shape)
+        positions.flags.writeable = False
+        if velocities is not None:
+            velocities.flags.writeable = False
+        self._settled = self._command_bits() if self._still(previous, dt) else None
         self.last_reading = StateReading(now_ns, positions, velocities)
         return self.last_reading
+
+    def _command_bits(self) -> tuple:
+        v = self._velocity_command
+        return self._target.tobytes(), None if v is None else v.tobytes()
+
+    def _still(self, previous: np.ndarray, dt: float) -> bool:
+        """Whether every later read under the same command gives this one's state (no noise drawn).
+
+        ``ideal``/``mock``: the joint did not move and its velocity was read now (the velocity command,
+        or the difference quotient, 0 or NaN whatever dt > 0). ``lag``: it did not move over dt > 0 and
+        sits at the command u, so ``u + (x - u) e^{-dt/τ}`` stays x for any dt and ẋ stays the same.
+        """
+        if self._noisy or previous.tobytes() != self.positions.tobytes():
+            return False
+        if self._lag:
+            return dt > 0.0 and bool(np.all(self.positions == self._target))
+        return self._velocity_command is not None or dt > 0.0
 
     def command_interfaces(self) -> CommandInterfaces:
         """The position command interfaces' values: the last command, at start the initial positions.
