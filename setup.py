@@ -40,6 +40,7 @@ setup(
             "plot_map = prrr_planner.tools.plot_map:main",
             "bench = prrr_planner.tools.bench:main",
             "bench_latency = prrr_planner.tools.bench_latency:main",
+            "bench_motion_moving = prrr_planner.tools.bench_motion_moving:main",
             "bench_criterion = prrr_planner.tools.bench_criterion:main",
             "bench_messages = prrr_planner.tools.bench_messages:main",
             "bench_plan = prrr_planner.tools.bench_plan:main",
