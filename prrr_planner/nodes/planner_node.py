@@ -31,29 +31,24 @@ import threading
 import time
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from prrr_planner.core.execution.handover import HandOver, hand_over, withdrawal
-from prrr_planner.core.execution.tracker import JointReading, StateUnknown, Tracker, Verdict
+from prrr_planner.core.execution.handover import HandOver
+from prrr_planner.core.execution.tracker import StateUnknown
 from prrr_planner.core.kinematics.robot import Robot
 from prrr_planner.core.maps.map_file import load_map
 from prrr_planner.core.motion import Motion, RobotState, motion_for_plan
 from prrr_planner.core.planner import Plan, RedundancyPlanner
 from prrr_planner.nodes import protocol
-from prrr_planner.nodes.cdr import decode_path, encode_joint_state, encode_joint_trajectory
+from prrr_planner.nodes.cdr import decode_path, encode_joint_state
 from prrr_planner.nodes.common import (
-    DIAGNOSTICS,
     LATCHED,
     PATHS,
-    TRAJECTORIES,
     Diagnostics,
     SetupWatch,
     declare,
@@ -62,10 +57,8 @@ from prrr_planner.nodes.common import (
     warm_up_kernels,
 )
 from prrr_planner.nodes.conversions import MessageError, poses_from_path_arrays
-from prrr_planner.nodes.execution_watch import ExecutionWatch, Watched, refusal_reason
-from prrr_planner.nodes.joint_state_inbox import JointStateInbox, clock_problem
+from prrr_planner.nodes.joint_state_inbox import clock_problem
 from prrr_planner.nodes.markers import plan_markers
-from prrr_planner.nodes.on_demand import LATEST, ON_DEMAND, LatestPose, OnDemand, taker, unused
 from prrr_planner.nodes.path_outcome import PathJob, job_values, ok_figures, peak_shares, plan_figures
 from prrr_planner.nodes.planner_settings import (
     DECLARED,
@@ -75,6 +68,7 @@ from prrr_planner.nodes.planner_settings import (
     check_values,
     settings_from,
 )
+from prrr_planner.nodes.robot_link import RobotLink
 from prrr_planner.nodes.spin import run
 from prrr_planner.resources import default_map, default_robot_yaml
 
@@ -111,29 +105,12 @@ class PlannerNode(Node):
             raise StartupError(f"bad parameters: {reason}")
         self._values, self.settings = values, settings_from(values, self._robot_limits)
         self.planner = RedundancyPlanner(self.robot, self.map, self.settings.planner)
-        self.tracker = Tracker(self.robot, self.settings.state_check)
-        controller = self.settings.controller_name
-        # Joint states and poses: no callback at 100 Hz; they wait in their subscriptions' history and
-        # are taken when a path is planned or confirmed (an executor never serves them).
-        on_demand = OnDemand()
-        self.sub_joints = self.create_subscription(JointState, "joint_states", unused, ON_DEMAND, raw=True,
-                                                   callback_group=on_demand)
-        self.sub_pose = self.create_subscription(PoseStamped, f"{controller}/end_effector_pose", unused,
-                                                 LATEST, raw=True, callback_group=on_demand)
-        self.inbox = JointStateInbox(self.robot.config.joint_names, self._now_ns, taker(self.sub_joints))
-        self.last_pose = LatestPose(self.sub_pose)
-        self.watch = ExecutionWatch(self.tracker, self.inbox, self._report_execution)
+        # Joint states and pose in (on demand), trajectories out, take-overs confirmed.
+        self.link = RobotLink(self, self.robot, self.settings, self._report_execution, self._now_ns)
         self.diagnostics = Diagnostics(self, robot_id(self, self.settings.robot_id))
         self.pub_actuators = self.create_publisher(JointState, "~/redundant_actuators", LATCHED)
-        self.pub_trajectory = self.create_publisher(JointTrajectory, f"{controller}/joint_trajectory", TRAJECTORIES)
         self.pub_markers = self.create_publisher(MarkerArray, "~/markers", LATCHED)
         self.sub_path = self.create_subscription(Path, "~/path", self._on_path, PATHS, raw=True)
-        # The controller's answers to our trajectories (evidence for an outcome, never enough for ok).
-        self._controller_status = protocol.status_name(f"{self.get_namespace().rstrip('/')}/{controller}",
-                                                protocol.EXECUTION_STATUS)
-        self._answers = protocol.Answers()       # evidence for the outcome of the trajectory they answer
-        self.sub_answers = self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics,
-                                                    DIAGNOSTICS)
 
         self._cond = threading.Condition()
         self._pending: list[PathJob] = []           # not yet planned, oldest first
@@ -148,9 +125,10 @@ class PlannerNode(Node):
         self._setup = SetupWatch(self, DECLARED)
         self.create_timer(1.0, self._diagnose)
         self._warm_up()
+        link = self.link
         self.get_logger().info(f"ready: r = {self.robot.redundancy}, map {self._map_path}, variant "
                                f"{self.planner.settings.variant}; paths on {self.sub_path.topic_name}, trajectories "
-                               f"to {self.pub_trajectory.topic_name}, robot state from {self.sub_joints.topic_name}")
+                               f"to {link.pub_trajectory.topic_name}, robot state from {link.sub_joints.topic_name}")
 
     # -- configuration ----------------------------------------------------------------------------
     def _warm_up(self) -> None:
@@ -184,46 +162,12 @@ class PlannerNode(Node):
         with self._cond:                          # swap between plans, never during one
             self._values = {**self._values, **{p.name: p.value for p in params}}
             self.settings = settings_from(self._values, self._robot_limits)
-            self.tracker.check = self.settings.state_check
+            self.link.tracker.check = self.settings.state_check
             if self.settings.planner != self.planner.settings:
                 self.planner = RedundancyPlanner(self.robot, self.map, self.settings.planner,
                                                  coverer=self.planner.coverer)
 
     # -- inputs -----------------------------------------------------------------------------------
-    def _on_diagnostics(self, arr: DiagnosticArray) -> None:
-        """Keep the controller's answers; a status named like one that is malformed is ignored (one warning)."""
-        for st in arr.status:
-            if st.name != self._controller_status:
-                continue
-            answer = protocol.parse_answer(protocol.values_of(st), st.message)
-            if isinstance(answer, protocol.Unreadable):
-                self.get_logger().warning(f"ignoring a status named '{st.name}' that is no answer of the "
-                                          f"controller: {answer.why}", throttle_duration_sec=10.0)
-            elif answer is not None:
-                self._answers.put(answer)
-
-    def _readings(self, settings: PlannerNodeSettings) -> list:
-        """The recent joint states (oldest first; the newest with the last pose), fresh and on a known clock.
-
-        Raises
-        ------
-        StateUnknown
-            None in the last ``max_state_age_s``, or their stamps off the planner's clock by more than
-            ``max_clock_offset_ms``.
-        """
-        # The newest and, for telling rest, the rest window's worth (1.5 times, for the spacing of the stamps).
-        readings = self.inbox.readings(settings.max_state_age, 1.5e-9 * self.tracker.check.rest_window_ns)
-        if not readings:
-            raise StateUnknown(f"no joint states on {self.sub_joints.topic_name} in the last "
-                               f"{settings.max_state_age:g} s (max_state_age_s); is the controller running?")
-        problem = clock_problem(self.inbox.clock_offset_ns(), settings.max_clock_offset_ns)
-        if problem:
-            raise StateUnknown(f"{problem} (more than max_clock_offset_ms {settings.max_clock_offset * 1e3:g}): "
-                               "synchronize the clocks (or the joint states arrive that late)")
-        newest = readings[-1]
-        readings[-1] = JointReading(newest.stamp_ns, newest.positions, newest.velocities, self.last_pose())
-        return readings
-
     def _on_path(self, data: bytes) -> None:
         with self._cond:                          # only enqueue: the worker decodes and plans
             self._sequence += 1
@@ -235,7 +179,7 @@ class PlannerNode(Node):
         while True:
             with self._cond:
                 while not self._pending and self._running:
-                    if not self.watch.active:
+                    if not self.link.watch.active:
                         self._cond.wait()
                     elif not self._cond.wait(timeout=WATCH_PERIOD_S):
                         break                     # no path: look at the execution being watched
@@ -246,7 +190,7 @@ class PlannerNode(Node):
                 self._busy = bool(batch)
             try:
                 if not batch:
-                    self.watch.look()
+                    self.link.watch.look()
                     continue
                 if len(batch) > 1:
                     self._supersede(batch[:-1], batch[-1].seq)
@@ -279,15 +223,14 @@ class PlannerNode(Node):
         try:
             poses = poses_from_path_arrays(decode_path(job.data), settings.frame_id)
             # Where the robot is now decides the side of the singularities the plan must stay on.
-            readings = self._readings(settings)
-            self.watch.look(readings[-1])         # a path given up on that runs after all is reported first
-            self.tracker.follow(readings)
-            now = self.tracker.state_at(self._now_ns())
+            now = self.link.robot_now(settings)
             marks.append(time.perf_counter())
             plan, motion, handover = self._plan_motion(planner, poses, now, settings, marks)
             self._publish(plan, handover, settings)
             marks.append(time.perf_counter())
-            self._confirm(job, handover, settings, plan)
+            reason = self.link.confirm(job.seq, handover, settings)
+            if reason is not None:
+                raise _Refusal(reason, plan)
             marks.append(time.perf_counter())
         except (MessageError, StateUnknown) as exc:
             self._report(job, protocol.Outcome.ERROR, str(exc), None)
@@ -314,7 +257,7 @@ class PlannerNode(Node):
         # its delivery to the controller have to fit into the lead.
         takeover_ns = self._now_ns() + settings.takeover_lead_ns
         try:
-            start = self.tracker.state_at(takeover_ns)
+            start = self.link.tracker.state_at(takeover_ns)
         except StateUnknown as exc:
             raise _Refusal(str(exc), plan) from None
         motion = motion_for_plan(planner, plan, start, settings.motion)
@@ -325,14 +268,7 @@ class PlannerNode(Node):
         if left_ms < 0.2 * settings.takeover_lead * 1e3:
             raise _Refusal(f"the motion was ready only {left_ms:.1f} ms before its take-over time, too late to "
                            "arrive before it; raise takeover_lead_ms", plan)
-        # Stamped before it can arrive, on any controller clock within max_clock_offset_ms: the controller
-        # enters it mid-way, on the running motion's own continuation (no bridge).
-        handover = hand_over(self.robot, self.tracker.timeline, sent_ns - settings.max_clock_offset_ns, takeover_ns,
-                             motion.trajectory, self.tracker.hold_pose)
-        # Only what can still be sampled (joint states up to max_state_age_s old) is kept.
-        self.watch.replaced()
-        self.tracker.send(handover.stamp_ns, takeover_ns, handover.trajectory,
-                          sent_ns - round(settings.max_state_age * 1e9))
+        handover = self.link.take_over(motion.trajectory, takeover_ns, sent_ns, settings)
         marks.append(time.perf_counter())
         return plan, motion, handover
 
@@ -342,39 +278,7 @@ class PlannerNode(Node):
         # Encoded with numpy and published as CDR bytes: building rclpy message objects costs far more.
         self.pub_actuators.publish(encode_joint_state(free, plan.q_r, None, settings.frame_id,
                                                       self.get_clock().now().to_msg()))
-        self._send(handover.trajectory, handover.stamp_ns, settings)
-
-    def _send(self, traj, stamp_ns: int, settings: PlannerNodeSettings) -> None:
-        """Publish ``traj`` (time 0 at ``stamp_ns``) to the controller as CDR bytes."""
-        self.pub_trajectory.publish(encode_joint_trajectory(
-            self.robot.config.joint_names, traj.times, traj.positions, traj.velocities, settings.frame_id,
-            stamp=divmod(stamp_ns, protocol.NS_PER_S), accelerations=traj.accelerations))
-
-    def _confirm(self, job: PathJob, handover: HandOver, settings: PlannerNodeSettings, plan: Plan) -> None:
-        """Ok only once the joint states show the robot on the new motion after its take-over (else _Refusal)."""
-        key = protocol.ns_key(handover.stamp_ns)
-        wait_s = (handover.takeover_ns - self._now_ns()) * 1e-9 + settings.confirm_timeout
-        sent = Watched(job.seq, key, handover.stamp_ns + round(handover.trajectory.duration * 1e9))
-        before = self.tracker.sent.before
-        verdict = self.watch.confirm(sent, handover, wait_s, lambda: self._answers.refusal(key) is not None)
-        if verdict is Verdict.TAKEN_OVER:
-            return
-        if verdict is None:
-            self._withdraw(before, sent.end_ns, settings)
-        raise _Refusal(refusal_reason(verdict, self._answers.refusal(key), settings.confirm_timeout), plan)
-
-    def _withdraw(self, before, given_up_end_ns: int, settings: PlannerNodeSettings) -> None:
-        """Send the motion without the trajectory given up on again (its continuation to its end, stamped now).
-
-        A controller that receives both takes the newer, so the one given up on never runs after it. The
-        withdrawal lasts (at rest at its end) as long as the one given up on would run: after a controller
-        stall both may arrive late, together (a reliable writer resends what a stopped reader missed), and
-        a JTC refuses a trajectory that ends before it arrives.
-        """
-        now = self._now_ns()
-        stamp = now - settings.max_clock_offset_ns
-        end = max(now + settings.takeover_lead_ns, given_up_end_ns)
-        self._send(withdrawal(self.robot, before, stamp, now, end, self.tracker.hold_pose), stamp, settings)
+        self.link.send(handover.trajectory, handover.stamp_ns, settings)
 
     def _report_execution(self, seq: int, execution: protocol.Execution, message: str, stamp_key: str) -> None:
         """One finding of what the robot did with path ``seq``'s trajectory, on ``<node>: execution``."""
@@ -398,11 +302,11 @@ class PlannerNode(Node):
             values = {"state": state, "paths_received": self._sequence, "paths_answered": self._answered,
                       "variant": self.planner.settings.variant}
         values.update({"path_publishers": self.sub_path.get_publisher_count(),
-                       "joint_states_publishers": self.sub_joints.get_publisher_count(),
-                       "trajectory_subscribers": self.pub_trajectory.get_subscription_count(),
+                       "joint_states_publishers": self.link.sub_joints.get_publisher_count(),
+                       "trajectory_subscribers": self.link.pub_trajectory.get_subscription_count(),
                        "actuators_subscribers": self.pub_actuators.get_subscription_count(),
                        "diagnostics_subscribers": self.diagnostics.publisher.get_subscription_count()})
-        offset = self.inbox.clock_offset_ns()
+        offset = self.link.inbox.clock_offset_ns()
         if offset is not None:
             values["joint_states_behind_ms"] = f"{offset / 1e6:.1f}"    # clock offset + shortest delivery
         problems = self._setup.problems()
