@@ -19,7 +19,7 @@ from rclpy.callback_groups import CallbackGroup
 from rclpy.exceptions import InvalidHandle
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from prrr_planner.nodes.cdr.base import _align, _body, _garbled, _need, _string
+from prrr_planner.nodes.cdr.base import _align, _body, _garbled, _need, _skip_string
 from prrr_planner.nodes.conversions import MessageError, yaw_from_quaternion
 from prrr_planner.nodes.joint_state_inbox import KEPT
 
@@ -80,7 +80,7 @@ def pose_stamped_xy_yaw(data) -> np.ndarray:
     e, body = _body(data, what)
     with _garbled(what):
         _need(body, 8, what)
-        off = _align(_string(body, 8, e, what)[1], 8)      # the frame_id as every decoder checks it
+        off = _align(_skip_string(body, 8, e, what), 8)    # frame_id not kept: no NUL needed, as in rclpy
         _need(body, off + 56, what)
         x, y, _z, qx, qy, qz, qw = struct.unpack_from(e + "7d", body, off)
     return np.array([x, y, yaw_from_quaternion(_Quaternion(qx, qy, qz, qw))])
