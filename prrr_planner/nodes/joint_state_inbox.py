@@ -97,8 +97,12 @@ class JointStateInbox:
 
     def _decode(self, entry: _Entry) -> JointReading | None:
         if not entry.decoded:
-            entry.decoded, entry.reading = True, self._reading(entry.data)
-            if entry.reading is None:
+            # The reading before the flag: the 1 Hz status decodes on the executor's thread, and a worker
+            # that saw the flag first would take the entry for foreign (two decodes give the same reading).
+            reading = self._reading(entry.data)
+            entry.reading = reading
+            entry.decoded = True
+            if reading is None:
                 self.foreign += 1
         return entry.reading
 
