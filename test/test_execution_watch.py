@@ -196,6 +196,25 @@ def test_joint_states_after_a_stalled_cycle_tell_nothing_until_the_lag_has_passe
     assert (found[-1][1] is Execution.TAKEN_OVER_LATE) == late and tracker.sent is None
 
 
+def test_a_late_cycle_across_the_take_over_before_the_motions_part_is_taken_over():
+    """One late controller cycle (32 ms) across the take-over, before the motions part: ok, not taken over late.
+
+    The new motion is still within state_tolerance of the old one when the controller resumes, so entering
+    it mid-way is no jump.
+    """
+    found = []
+    inbox, tracker, watch, traj, handover, sent = setup(found)
+    takeover = handover.takeover_ns
+    for ms in range(-102, -11, 10):
+        inbox.put(state_bytes(takeover + ms * MS, HOME))
+    for ms in range(20, 400, 10):                                      # the late cycle, then the new motion
+        inbox.put(state_bytes(takeover + ms * MS, traj.sample(ms * 1e-3).positions[0]))
+    assert not tracker.parted_between(takeover - 12 * MS, takeover + 20 * MS)       # the premise
+    assert tracker.parted_between(takeover - 12 * MS, takeover + 300 * MS)
+    assert watch.confirm(sent, handover, 1.0, lambda: False) is Verdict.TAKEN_OVER
+    assert found[-1][1] is Execution.TAKEN_OVER and tracker.sent is None
+
+
 def test_readings_are_the_window_whatever_the_order_of_the_arrival_times():
     """Arrival times that go back now and then (another path through the network): still exactly the window."""
     clock = FakeClock(T0)

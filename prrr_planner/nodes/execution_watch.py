@@ -68,7 +68,7 @@ class ExecutionWatch:
         before = self.inbox.newest(before_ns=judged_from)
         previous = None if before is None else before.stamp_ns
         stamp = judged_from if previous is None else previous + 1      # every joint state from there, in order
-        trusted_from, spanned = 0, False
+        trusted_from, spanned = 0, None
         while True:
             reading = self.inbox.reading_at_or_after(stamp, max(deadline - time.monotonic(), 0.0))
             if reading is None:
@@ -78,7 +78,8 @@ class ExecutionWatch:
             # reached the controller yet: such joint states (and those within the lag after) tell nothing.
             if previous is not None and reading.stamp_ns - previous > GAP_NS:
                 trusted_from = reading.stamp_ns + lag
-                spanned = spanned or previous < handover.takeover_ns <= reading.stamp_ns
+                if spanned is None and previous < handover.takeover_ns <= reading.stamp_ns:
+                    spanned = (previous, reading.stamp_ns)
             previous = reading.stamp_ns
             stamp = reading.stamp_ns + 1
             if reading.stamp_ns < max(trusted_from, judged_from):
@@ -88,9 +89,10 @@ class ExecutionWatch:
             verdict = self.tracker.verdict(reading, settle, refused)
             if verdict is not None:
                 break
-        if verdict is Verdict.TAKEN_OVER and spanned:
+        if verdict is Verdict.TAKEN_OVER and spanned is not None and self.tracker.parted_between(*spanned):
             # The controller stood still across the take-over, so it entered the trajectory mid-way at its
-            # own clock: it runs, but not as checked from its start. An error, reported as executing.
+            # own clock, after the new motion had parted from the old: it runs, but not as checked from its
+            # start. An error, reported as executing. (A late cycle before they part is no jump: ok.)
             self.tracker.commit()
             self.running, self.unconfirmed = sent, None
             self.report(sent.seq, Execution.TAKEN_OVER_LATE, "the controller stalled across its take-over and "

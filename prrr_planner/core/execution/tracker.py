@@ -32,6 +32,8 @@ from .state_check import JointReading, StateCheck, deviation, rest_evidence
 from .timeline import Timeline
 from .trajectory import JointTrajectory
 
+PARTING_SAMPLES = 2000        # samples of parted_between over a long stall (every ms over a short one)
+
 __all__ = ["JointReading", "StateCheck", "StateUnknown", "Tracker", "Verdict"]
 
 
@@ -199,6 +201,18 @@ class Tracker:
             return Verdict.DEVIATED
         settle = end if settle_ns is None else min(settle_ns, end)
         return Verdict.TAKEN_OVER if reading.stamp_ns >= settle else None
+
+    def parted_between(self, from_ns: int, to_ns: int) -> bool:
+        """Whether the trajectory sent and the motion before it differ beyond the tolerance in [from_ns, to_ns].
+
+        Sampled every millisecond (at most ``PARTING_SAMPLES`` samples, both ends included). A controller that
+        stalled across the take-over enters the trajectory mid-way: a jump only if the two parted meanwhile.
+        """
+        sent = self._pending()
+        step = max(1_000_000, (int(to_ns) - int(from_ns)) // PARTING_SAMPLES)
+        at = np.unique(np.r_[np.arange(int(from_ns), int(to_ns), step, dtype=np.int64), np.int64(to_ns)])
+        gap = np.abs(self._timeline.positions_many(at) - sent.before.positions_many(at)).max()
+        return not gap <= self.check.tolerance             # NaN: parted
 
     def commit(self) -> None:
         """The joint states show the sent trajectory executed: the timeline keeps it."""
