@@ -215,6 +215,41 @@ def test_a_late_cycle_across_the_take_over_before_the_motions_part_is_taken_over
     assert found[-1][1] is Execution.TAKEN_OVER and tracker.sent is None
 
 
+@pytest.mark.parametrize("after_stall_s, expected", [(1.5, LATE), (0.0, None)])
+def test_after_a_stall_across_the_take_over_the_wait_starts_again_when_the_controller_is_back(after_stall_s, expected):
+    """A trajectory sent during a stall arrives only when DDS repairs it, after the resume: it is still seen run.
+
+    The joint states come back on the old motion (the trajectory has not arrived); the new one shows only
+    after the original wait has passed. With the wait counted again from the resume the verdict is taken over
+    late (it runs); without, the path would be given up on while its trajectory is about to run.
+    """
+    found = []
+    inbox = JointStateInbox(NAMES, FakeClock(T0))
+    tracker = Tracker(ROBOT)
+    tracker.follow([JointReading(T0 - k * 50 * MS, HOME, None) for k in (3, 2, 1, 0)])
+    traj = moving_away(3.0)
+    takeover = T0 + 100 * MS
+    tracker.send(takeover, takeover, traj, T0 - 500 * MS)
+    watch = ExecutionWatch(tracker, inbox, lambda *a: found.append(a))
+    sent = Watched(1, "k", takeover + round(traj.duration * 1e9))
+    inbox.put(state_bytes(takeover - 500 * MS, HOME))                   # the last one before the stall
+    for ms in range(1000, 1301, 10):                                   # back, still on the old motion
+        inbox.put(state_bytes(takeover + ms * MS, HOME))
+
+    def arrives():                                                     # then it enters the trajectory mid-way
+        for ms in range(1400, 1800, 10):
+            inbox.put(state_bytes(takeover + ms * MS, traj.sample(ms * 1e-3).positions[0]))
+    later = threading.Timer(0.5, arrives)
+    later.start()
+    try:
+        got = watch.confirm(sent, HandOver(takeover, takeover, traj, 1), 0.2, lambda: False,
+                            after_stall_s=after_stall_s)
+    finally:
+        later.join()
+    assert got == expected
+    assert found[-1][1] is (Execution.TAKEN_OVER_LATE if expected == LATE else Execution.UNCONFIRMED)
+
+
 def test_readings_are_the_window_whatever_the_order_of_the_arrival_times():
     """Arrival times that go back now and then (another path through the network): still exactly the window."""
     clock = FakeClock(T0)

@@ -53,13 +53,17 @@ class ExecutionWatch:
         return self.running is not None or self.unconfirmed is not None
 
     def confirm(self, sent: Watched, handover: HandOver, wait_s: float,
-                heard_refusal: Callable[[], bool]) -> Verdict | None:
+                heard_refusal: Callable[[], bool], after_stall_s: float = 0.0) -> Verdict | None:
         """Wait (up to ``wait_s``) for joint states that tell what became of ``handover``; judge the tracker's sent one.
 
         Returns the verdict (None: no joint states told within the wait), or :data:`LATE`: taken over
         after the controller stalled across the take-over (it entered the trajectory mid-way).
         ``heard_refusal()`` says whether the controller said it refused the trajectory: then joint states
-        that agree with both motions settle nothing before the new motion's end.
+        that agree with both motions settle nothing before the new motion's end. After a stall across the
+        take-over the wait lasts at least ``after_stall_s`` from the first joint state after it: a trajectory
+        sent while the controller stood still reaches it only when DDS repairs the missed sample (at the
+        writer's next heartbeat, up to seconds after the resume), and until then the robot stays on the old
+        motion.
         """
         self.running = None
         lag = self.tracker.check.lag_ns
@@ -80,6 +84,7 @@ class ExecutionWatch:
                 trusted_from = reading.stamp_ns + lag
                 if spanned is None and previous < handover.takeover_ns <= reading.stamp_ns:
                     spanned = (previous, reading.stamp_ns)
+                    deadline = max(deadline, time.monotonic() + after_stall_s)
             previous = reading.stamp_ns
             stamp = reading.stamp_ns + 1
             if reading.stamp_ns < max(trusted_from, judged_from):

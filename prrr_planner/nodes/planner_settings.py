@@ -58,8 +58,9 @@ PARAMETERS = {
     "max_clock_offset_ms": Param(20.0, "largest offset of the controller's clock (joint_states stamps) from the "
                                        "planner's; trajectories are stamped this far before they are sent [ms]",
                                  0.1, 1_000.0, to="max_clock_offset", scale=MS),
-    "confirm_timeout_s": Param(3.0, "a path is ok once the joint states show its motion taken over; without joint "
-                                    "states after its take-over for this long it is an error [s]", 0.05, 60.0,
+    "confirm_timeout_s": Param(3.0, "a path is ok once the joint states show its motion taken over; without that "
+                                    "for this long after its take-over (or after a stall across it) it is an error [s]",
+                               0.05, 60.0,
                                to="confirm_timeout"),
     "controller_name": Param("prrr_controller", "controller node name; trajectories go to "
                                                 "<name>/joint_trajectory (relative)", read_only=True,

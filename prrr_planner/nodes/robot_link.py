@@ -130,13 +130,15 @@ class RobotLink:
     def confirm(self, seq: int, handover: HandOver, settings: PlannerNodeSettings) -> str | None:
         """None once the joint states show the robot on the new motion after its take-over, else the reason.
 
-        Blocks until they tell (or ``confirm_timeout_s`` after the take-over, then the trajectory is withdrawn).
+        Blocks until they tell (or ``confirm_timeout_s`` after the take-over, or after the controller came back
+        from a stall across it; then the trajectory is withdrawn).
         """
         key = protocol.ns_key(handover.stamp_ns)
         wait_s = (handover.takeover_ns - self._now_ns()) * 1e-9 + settings.confirm_timeout
         sent = Watched(seq, key, handover.stamp_ns + round(handover.trajectory.duration * 1e9))
         before = self.tracker.sent.before
-        verdict = self.watch.confirm(sent, handover, wait_s, lambda: self.answers.refusal(key) is not None)
+        verdict = self.watch.confirm(sent, handover, wait_s, lambda: self.answers.refusal(key) is not None,
+                                     after_stall_s=settings.confirm_timeout)
         if verdict is Verdict.TAKEN_OVER:
             return None
         if verdict is None:
