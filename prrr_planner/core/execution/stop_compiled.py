@@ -21,7 +21,8 @@ import numpy as np
 
 from ..jit import jit
 from ..kinematics.compiled import elbows, forward_kinematics
-from .timing_quintic_compiled import peak_maxima
+from .motion_check_compiled import _interval
+from .timing_quintic_compiled import _d1, _d2, _d3, peak_maxima
 
 # Outcomes of the kernels (the wrapper in :mod:`.stop` turns them into a Stop, None, or the numpy form).
 OK, NONE, NOT_ASSEMBLED, NUMPY = 0, 1, 2, 3
@@ -45,19 +46,6 @@ def poses_by_fk(q, guess, geo):
 
 
 # -- stop along the running motion -----------------------------------------------------------------------
-@jit(inline=True)
-def _interval(times, t):
-    """np.clip(np.searchsorted(times, t, 'right') - 1, 0, len(times) - 2)."""
-    lo, hi = 0, times.shape[0]
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if t < times[mid]:
-            hi = mid
-        else:
-            lo = mid + 1
-    return min(max(lo - 1, 0), times.shape[0] - 2)
-
-
 @jit
 def _sample_into(times, P, V, A, t, q, v, a, row):
     """JointTrajectory.sample of the quintic spline (P, V, A at ``times``) at ``t``, into q, v, a[row].
@@ -190,21 +178,6 @@ def _fmax(x, y):
 def _inside(r):
     """timing._quadratic_roots' ``inside``: r if 0 < r < 1, else NaN."""
     return r if (r > 0.0 and r < 1.0) else np.nan
-
-
-@jit(inline=True)
-def _d1(t, V0, A0, b3, b4, b5):
-    return V0 + t * (A0 + t * (3.0 * b3 + t * (4.0 * b4 + t * 5.0 * b5)))
-
-
-@jit(inline=True)
-def _d2(t, A0, b3, b4, b5):
-    return A0 + t * (6.0 * b3 + t * (12.0 * b4 + t * 20.0 * b5))
-
-
-@jit(inline=True)
-def _d3(t, b3, b4, b5):
-    return 6.0 * b3 + t * (24.0 * b4 + t * 60.0 * b5)
 
 
 @jit
