@@ -159,19 +159,27 @@ def test_path_poses_match_the_message_path():
         poses_from_path_arrays(cdr.decode_path(data), "map")
 
 
+class _StructWriter:
+    """Reference CDR writer with plain struct packing and either byte order (``e``: '<' or '>')."""
+
+    def __init__(self, e: str):
+        self.e = e
+        self.out = bytearray(b"\x00\x00\x00\x00" if e == ">" else b"\x00\x01\x00\x00")
+
+    def put(self, fmt, *v, align):
+        self.out.extend(bytes(-(len(self.out) - 4) % align))
+        self.out.extend(struct.pack(self.e + fmt, *v))
+
+    def string(self, s):
+        b = s.encode() + b"\0"
+        self.put("I", len(b), align=4)
+        self.out.extend(b)
+
+
 def _struct_path(e: str, stamp, frame_id: str, pose_frames, values) -> bytes:
     """Reference CDR writer of a Path with plain struct packing and either byte order (for big-endian)."""
-    out = bytearray(b"\x00\x00\x00\x00" if e == ">" else b"\x00\x01\x00\x00")
-
-    def put(fmt, *v, align):
-        out.extend(bytes(-(len(out) - 4) % align))
-        out.extend(struct.pack(e + fmt, *v))
-
-    def string(s):
-        b = s.encode() + b"\0"
-        put("I", len(b), align=4)
-        out.extend(b)
-
+    w = _StructWriter(e)
+    put, string, out = w.put, w.string, w.out
     put("iI", *stamp, align=4)
     string(frame_id)
     put("I", len(values), align=4)
@@ -427,17 +435,8 @@ def test_durations_in_the_bytes_are_the_exact_rule():
 
 def _struct_joint_state(e: str, stamp, frame_id: str, names, position, velocity, effort=()) -> bytes:
     """Reference CDR writer of a JointState with plain struct packing and either byte order."""
-    out = bytearray(b"\x00\x00\x00\x00" if e == ">" else b"\x00\x01\x00\x00")
-
-    def put(fmt, *v, align):
-        out.extend(bytes(-(len(out) - 4) % align))
-        out.extend(struct.pack(e + fmt, *v))
-
-    def string(s):
-        b = s.encode() + b"\0"
-        put("I", len(b), align=4)
-        out.extend(b)
-
+    w = _StructWriter(e)
+    put, string, out = w.put, w.string, w.out
     put("iI", *stamp, align=4)
     string(frame_id)
     put("I", len(names), align=4)
