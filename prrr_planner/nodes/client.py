@@ -32,6 +32,8 @@ from prrr_planner.nodes import protocol
 from prrr_planner.nodes.cdr import encode_path
 from prrr_planner.nodes.common import EVERYTHING, LATCHED, TRAJECTORIES
 
+HEARD_S = 0.25                # after the planner shows joint states: its rest window (0.1 s) and more
+
 
 def ros_environment(domain_id: int | None = None) -> dict:
     """The environment for node processes: loopback discovery and a domain id."""
@@ -197,7 +199,9 @@ class PlannerClient:
         Our own counts only prove that *we* discovered the nodes; a message sent before the other side
         has discovered us is lost (volatile topics). So this also waits for each node's 1 Hz status to
         report, from its side, at least the peers this client and the other node bring; ``since`` (a
-        :meth:`mark`) ignores statuses from before it, e.g. from before a node was restarted.
+        :meth:`mark`) ignores statuses from before it, e.g. from before a node was restarted. With both
+        nodes it also waits until the planner has heard joint states for longer than its rest window, so a
+        first path is not refused as "not enough joint states yet".
         """
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
@@ -219,6 +223,13 @@ class PlannerClient:
             if self.status(name, lambda v, least=least: _counts_reach(v, least),
                             max(deadline - time.monotonic(), 0.0), since) is None:
                 return False
+        if planner and controller:
+            # Matched is not heard: the planner tells a robot at rest only from joint states over its
+            # rest window (0.1 s), so wait until its status shows it has some, then that long and more.
+            if self.status(self.node_status, lambda v: "joint_states_behind_ms" in v,
+                           max(deadline - time.monotonic(), 0.0), since) is None:
+                return False
+            time.sleep(HEARD_S)
         return True
 
     def publish_path(self, poses, frame_id: str | None = None, stamp_sec: int | None = None) -> tuple[int, int]:
