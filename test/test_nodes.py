@@ -7,6 +7,7 @@ the tests (test/independent.py).
 
 from __future__ import annotations
 
+import re
 import signal
 import subprocess
 import sys
@@ -608,3 +609,40 @@ def test_yaw_across_pi_executed_by_the_controller(domain_id, tmp_path):
         # The controller's own pose turned continuously: from 3.0 by +0.283 rad, not by -6 rad.
         assert poses[0][2] == pytest.approx(2 * np.pi - 3.0, abs=1e-6)
     assert run.codes == {"planner": 0, "controller": 0}
+
+
+def test_a_path_with_the_first_few_joint_states_waits_for_enough_to_tell_rest(domain_id, tmp_path):
+    """Two still joint states tell no rest: the planner waits for more, and refuses (saying so) only if none come."""
+    from sensor_msgs.msg import JointState
+
+    from prrr_planner.nodes.common import COMMANDS
+
+    home = RobotState.at_rest(ROBOT).joints
+    with running_nodes({"planner": ("planner_node", FAST)}, domain_id=domain_id, namespace="few",
+                       log_dir=tmp_path) as run:
+        client = run.client
+        pub = client.node.create_publisher(JointState, f"{client.namespace}/joint_states", COMMANDS)
+        assert client.status(client.node_status, lambda v: int(v["joint_states_publishers"]) >= 1, 20.0,
+                             client.mark()) is not None
+
+        def publish(n: int) -> None:
+            for _ in range(n):
+                t = time.time_ns()
+                msg = JointState(name=JOINTS, position=home.tolist(), velocity=[0.0] * 6)
+                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(t, NS)
+                pub.publish(msg)
+                time.sleep(0.01)
+
+        path = np.array([[0.6, 0.45, 0.0], [0.62, 0.45, 0.0]])
+        publish(2)                                   # and then no more: refused after waiting, with the count
+        out = client.outcome(client.publish_path(path), timeout=30.0)
+        assert out is not None and out["status"] == "error", out
+        assert re.search(r"not enough joint states yet .*; 2 over 1\d ms", out["reason"]), out
+        time.sleep(0.6)                              # older than max_state_age_s: forgotten
+        before = len(client.inbox["trajectory_raw"].messages)
+        publish(2)                                   # the stream goes on while the path waits
+        stamp = client.publish_path(path)
+        publish(30)
+        out = client.outcome(stamp, timeout=30.0)
+        assert out is not None and "not enough joint states" not in out.get("reason", ""), out
+        assert len(client.inbox["trajectory_raw"].messages) > before     # planned and sent

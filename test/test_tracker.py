@@ -9,7 +9,7 @@ from conftest import ROBOT_YAML
 from prrr_planner.core.execution.state import RobotState
 from prrr_planner.core.execution.state_check import StateCheck, at_rest, deviation
 from prrr_planner.core.execution.timeline import Timeline
-from prrr_planner.core.execution.tracker import JointReading, StateUnknown, Tracker, Verdict
+from prrr_planner.core.execution.tracker import JointReading, RestNotYetKnown, StateUnknown, Tracker, Verdict
 from prrr_planner.core.execution.trajectory import JointTrajectory
 from prrr_planner.core.kinematics.robot import Robot
 from prrr_planner.core.motion import RobotState as FacadeRobotState
@@ -126,7 +126,7 @@ def test_a_joint_state_off_the_timeline_by_more_than_the_tolerance_is_not_matche
     off = traj.sample(0.25).positions[0] + np.r_[2 * TOLERANCE, np.zeros(5)]
     with pytest.raises(StateUnknown, match="did not send"):
         tracker.follow([JointReading(T0 + NS // 4, off, np.r_[0.02, np.zeros(5)])])
-    with pytest.raises(StateUnknown, match="not enough joint states"):
+    with pytest.raises(RestNotYetKnown, match="not enough joint states.*; 1 over 0 ms"):
         tracker.follow([JointReading(T0 + NS // 4, off, None)])     # one still reading tells nothing of rest
 
 

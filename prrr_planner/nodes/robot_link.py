@@ -11,6 +11,8 @@ controller's answers on ``/diagnostics`` as evidence, never as proof.
 
 from __future__ import annotations
 
+import time
+
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from sensor_msgs.msg import JointState
@@ -18,7 +20,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from prrr_planner.core.execution.handover import HandOver, hand_over, withdrawal
 from prrr_planner.core.execution.state import RobotState
-from prrr_planner.core.execution.tracker import JointReading, StateUnknown, Tracker, Verdict
+from prrr_planner.core.execution.tracker import JointReading, RestNotYetKnown, StateUnknown, Tracker, Verdict
 from prrr_planner.core.kinematics.robot import Robot
 from prrr_planner.nodes import protocol
 from prrr_planner.nodes.cdr import encode_joint_trajectory
@@ -101,11 +103,23 @@ class RobotLink:
         return readings
 
     def robot_now(self, settings: PlannerNodeSettings) -> RobotState:
-        """Where the robot is now, on the commanded timeline checked by the newest joint states (StateUnknown)."""
-        readings = self.readings(settings)
-        self.watch.look(readings[-1])         # a path given up on that runs after all is reported first
-        self.tracker.follow(readings)
-        return self.tracker.state_at(self._now_ns())
+        """Where the robot is now, on the commanded timeline checked by the newest joint states (StateUnknown).
+
+        A robot still in too few joint states to tell rest (a controller that just started, or one that
+        paused its stream) is given up to the rest window again for more of them before the path is refused.
+        """
+        deadline = time.monotonic() + 1e-9 * self.tracker.check.rest_window_ns
+        while True:
+            readings = self.readings(settings)
+            self.watch.look(readings[-1])     # a path given up on that runs after all is reported first
+            try:
+                self.tracker.follow(readings)
+            except RestNotYetKnown:
+                left = deadline - time.monotonic()
+                if left <= 0.0 or self.inbox.reading_at_or_after(readings[-1].stamp_ns + 1, left) is None:
+                    raise
+                continue
+            return self.tracker.state_at(self._now_ns())
 
     # -- what it is sent --------------------------------------------------------------------------------
     def take_over(self, motion, takeover_ns: int, sent_ns: int, settings: PlannerNodeSettings) -> HandOver:

@@ -34,11 +34,15 @@ from .trajectory import JointTrajectory
 
 PARTING_SAMPLES = 2000        # samples of parted_between over a long stall (every ms over a short one)
 
-__all__ = ["JointReading", "StateCheck", "StateUnknown", "Tracker", "Verdict"]
+__all__ = ["JointReading", "RestNotYetKnown", "StateCheck", "StateUnknown", "Tracker", "Verdict"]
 
 
 class StateUnknown(ValueError):  # noqa: N818 - reads as the condition it reports
     """The robot's state cannot be known from what the tracker holds; the text says why."""
+
+
+class RestNotYetKnown(StateUnknown):  # noqa: N818 - reads as the condition it reports
+    """Still joint states, but too few or over too short a time to tell rest: more of them may tell."""
 
 
 class Verdict(Enum):
@@ -123,8 +127,11 @@ class Tracker:
                                "from the trajectories sent beyond state_tolerance); send the path again once it is "
                                "at rest")
         if evidence:
-            raise StateUnknown(f"not enough joint states yet to tell that the robot is at rest (it takes "
-                               f"{self.check.rest_window_ns / 1e9:g} s of them)")
+            recent = [r for r in readings if reading.stamp_ns - r.stamp_ns <= self.check.rest_window_ns]
+            span_ms = (reading.stamp_ns - recent[0].stamp_ns) / 1e6
+            raise RestNotYetKnown(f"not enough joint states yet to tell that the robot is at rest (it takes "
+                                  f"{self.check.rest_window_ns / 1e9:g} s of them; {len(recent)} over "
+                                  f"{span_ms:.0f} ms)")
         pos = reading.positions
         pose = self._assemble(pos, self._hold_pose if reading.pose is None else reading.pose)
         self._timeline, self._unconfirmed = Timeline(pos, self.compiled), None   # at rest: held until commanded
