@@ -17,7 +17,7 @@ rclpy = pytest.importorskip("rclpy", reason="ROS 2 Jazzy (rclpy) is not installe
 
 from prrr_planner.nodes.cdr import decode_trajectory_arrays, encode_path  # noqa: E402
 from prrr_planner.tools import echo_node  # noqa: E402
-from prrr_planner.tools.bench_latency import LeanClient, wait_ready  # noqa: E402
+from prrr_planner.tools.bench_latency import LeanClient, wait_ready, warm  # noqa: E402
 from prrr_planner.tools.paths import circle  # noqa: E402
 
 
@@ -50,10 +50,13 @@ def test_lean_client_round_trips_through_the_echo_node(domain_id, tmp_path, sig)
     try:
         client = LeanClient([ns], name="test_lean_client")
         assert client.wait_matched(ns, 30.0), log.read_text()
-        paths = [encode_path(circle((0.6, 0.5), 0.1, 20), "prrr_base", (i + 1, 0)) for i in range(5)]
-        trips = [client.trip(ns, data, 10.0) for data in paths]
+        paths = [encode_path(circle((0.6, 0.5), 0.1, 20), "prrr_base", (i + 1, 0)) for i in range(6)]
+        # Matched on our side is not matched on the echo's: the benchmark's warm-up, until one came back.
+        warm(client, ns, paths[:1], 30.0)
+        before = len(client.targets[ns].arrivals)
+        trips = [client.trip(ns, data, 10.0) for data in paths[1:]]
         assert all(t is not None and t.latency_ms > 0 for t in trips), trips
-        assert len(client.targets[ns].arrivals) == 5
+        assert len(client.targets[ns].arrivals) == before + 5
         assert client.targets[ns].last == answer.read_bytes()
         assert len(decode_trajectory_arrays(client.targets[ns].last).times) == 7
     finally:
