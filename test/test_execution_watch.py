@@ -58,6 +58,25 @@ def test_nan_velocities_count_as_absent_and_foreign_or_garbled_states_are_skippe
     assert inbox.foreign == 3
 
 
+def test_a_foreign_state_decoded_by_two_threads_at_once_is_counted_once():
+    inbox = JointStateInbox(NAMES, FakeClock(T0))
+    inbox.put(state_bytes(T0 - MS, [1.0, 2.0], names=("a", "b")))
+    both_decoding = threading.Barrier(2, timeout=5.0)
+    decode = inbox._reading
+
+    def meeting(data):                        # each thread has seen the entry undecoded before either finishes
+        both_decoding.wait()
+        return decode(data)
+
+    inbox._reading = meeting
+    threads = [threading.Thread(target=inbox.newest) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(10.0)
+    assert inbox.foreign == 1 and inbox.newest() is None
+
+
 def test_the_clock_offset_is_the_smallest_gap_of_stamp_and_arrival():
     clock = FakeClock(T0)
     inbox = JointStateInbox(NAMES, clock)

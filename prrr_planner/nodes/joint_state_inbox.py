@@ -97,13 +97,15 @@ class JointStateInbox:
 
     def _decode(self, entry: _Entry) -> JointReading | None:
         if not entry.decoded:
-            # The reading before the flag: the 1 Hz status decodes on the executor's thread, and a worker
-            # that saw the flag first would take the entry for foreign (two decodes give the same reading).
+            # The 1 Hz status decodes on the executor's thread, the worker on its own: both may decode an
+            # entry (the same reading), but only the first to finish sets it and counts a foreign one.
             reading = self._reading(entry.data)
-            entry.reading = reading
-            entry.decoded = True
-            if reading is None:
-                self.foreign += 1
+            with self.cond:
+                if not entry.decoded:
+                    entry.reading = reading
+                    entry.decoded = True
+                    if reading is None:
+                        self.foreign += 1
         return entry.reading
 
     def _reading(self, data: bytes) -> JointReading | None:
