@@ -349,3 +349,29 @@ def test_a_message_prepared_beforehand_runs_as_if_reordered_in_the_update():
     np.testing.assert_array_equal(runs[1][0], [1.0, 2.0, 3.0])
     assert activated(params())[0].prepare(duplicates) is None          # left to the update, as JTC does
     assert activated(params())[0].prepare(msg([])) is None             # JTC refuses it in receive
+
+
+def test_a_message_validated_beforehand_is_taken_or_refused_as_if_validated_in_the_cycle():
+    """The node validates on its decoder thread at the receipt time; the cycle then takes that result as JTC's."""
+    good = published(100 * MS, [[1.2, 2.2, 3.2], [1.3, 2.3, 3.3]])
+    late = published(100 * MS, [[1.2, 2.2, 3.2]], stamp_ns=T0 - S)          # ends before its receipt
+    moving_end = published(100 * MS, [[1.2, 2.2, 3.2]], velocities=[[0.0, 0.1, 0.0]])
+    runs = []
+    for beforehand in (False, True):
+        c, state = activated(params(allow_nonzero_velocity_at_trajectory_end=False))
+        out = []
+        for i, m in enumerate((good, late, moving_end)):
+            t = T0 + (20 * i + 5) * MS
+            out.append(c.receive(m, t, None, validate(m, c.params, t) if beforehand else None))
+            out.append([line.text for line in c.log])
+            c.update(t + 5 * MS, state)
+            out.append((c.taken_over is m, c.trajectory.points[-1].positions.copy()))
+        runs.append(out)
+    assert runs[0][0].ok and not runs[0][3].ok and not runs[0][6].ok
+    assert "ends in the past" in runs[0][3].reason and "is not zero" in runs[0][6].reason
+    for a, b in zip(*runs):
+        if isinstance(a, tuple):
+            assert a[0] == b[0]
+            np.testing.assert_array_equal(a[1], b[1])
+        else:
+            assert a == b

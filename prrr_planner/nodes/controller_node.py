@@ -41,7 +41,7 @@ from visualization_msgs.msg import MarkerArray
 
 from prrr_planner.core.execution.assembly_monitor import AssemblyMonitor
 from prrr_planner.core.execution.hardware import ControlLoop, Hardware
-from prrr_planner.core.execution.jtc import JointTrajectoryController
+from prrr_planner.core.execution.jtc import JointTrajectoryController, validate
 from prrr_planner.core.execution.state import RobotState
 from prrr_planner.core.kinematics.robot import Robot
 from prrr_planner.nodes import protocol
@@ -86,14 +86,15 @@ TOPICS = [("in", "~/joint_trajectory", "trajectory_msgs/JointTrajectory"),
 class Received:
     """A decoded trajectory waiting for the controller.
 
-    When it reaches it (controller clock, ns), its stamp key, and its points in the controller's joint
-    order (``JointTrajectoryController.prepare``, or None).
+    When it reaches it (controller clock, ns), its stamp key, its points in the controller's joint order
+    (``JointTrajectoryController.prepare``, or None) and JTC's validation of it at ``receipt_ns``.
     """
 
     receipt_ns: int
     msg: object
     key: str
     prepared: object = None
+    validation: object = None
 
 
 class ControllerNode(Node):
@@ -204,10 +205,12 @@ class ControllerNode(Node):
             if item is None:
                 return
             arrival_ns, data = item
+            receipt_ns = arrival_ns + self._delay_ns
             key = stamp_key_of(data)
             try:
                 msg = decode_jtc_message(data, self.get_parameter("max_waypoints").value)
-                prepared = self.jtc.prepare(msg)        # reordered here, not in the control cycle
+                prepared = self.jtc.prepare(msg)        # reordered and validated here, not in the control cycle
+                validation = validate(msg, self.jtc.params, receipt_ns)
             except MessageError as exc:
                 self._refuse(key, str(exc))
                 continue
@@ -215,7 +218,7 @@ class ControllerNode(Node):
                 self._refuse(key, f"internal error {type(exc).__name__}: {exc}")
                 continue
             with self._lock:
-                self._received.append(Received(arrival_ns + self._delay_ns, msg, key, prepared))
+                self._received.append(Received(receipt_ns, msg, key, prepared, validation))
 
     def _refuse(self, key: str, reason: str) -> None:
         with self._lock:                       # counted from the decoder thread and the tick thread
@@ -279,7 +282,7 @@ class ControllerNode(Node):
         now = self._now_ns()
         due = self._due(now)
         jtc = self.jtc
-        cycle = self.loop.cycle(now, [(r.receipt_ns, r.msg, r.prepared) for r in due] if due else ())
+        cycle = self.loop.cycle(now, [(r.receipt_ns, r.msg, r.prepared, r.validation) for r in due] if due else ())
         if due or jtc.log or jtc.taken_over is not None:      # else nothing to answer or report
             self._report_update(due, cycle.validations, now)
         if self.running is not None and jtc.state_error is not self._error_seen:   # the same one at rest

@@ -138,12 +138,15 @@ class JointTrajectoryController:
                 self.log.append(LogLine(now_ns, "WARN", "Command timeout must be higher than goal_time tolerance "
                                         f"({self.params.cmd_timeout:f} vs. {self.goal_time_tolerance:f})"))
 
-    def receive(self, msg: JointTrajectory, now_ns: int, prepared=None) -> Validation:
+    def receive(self, msg: JointTrajectory, now_ns: int, prepared=None, validation: Validation | None = None
+                ) -> Validation:
         """``topic_callback``: validate against ``now_ns``; a valid message replaces at the next update.
 
-        ``prepared``: :meth:`prepare` of ``msg``, if the caller computed it.
+        ``prepared``: :meth:`prepare` of ``msg``, if the caller computed it. ``validation``: ``validate(msg,
+        params, now_ns)``, if the caller computed it (JTC validates in its topic callback, off the control
+        cycle; for a long trajectory that takes tens of ms, which must not delay an update).
         """
-        result = validate(msg, self.params, now_ns)
+        result = validate(msg, self.params, now_ns) if validation is None else validation
         if result.ok:
             self._latest = msg
             self._prepared = prepared if prepared is not None and prepared[0] is msg else None
