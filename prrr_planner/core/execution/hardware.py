@@ -234,9 +234,9 @@ class ControlLoop:
         controller.activate(self.time_ns, hardware.read(self.time_ns), hardware.command_interfaces())
 
     def cycle(self, now_ns: int, messages=()) -> Cycle:
-        """One cycle at ``now_ns``: ``receive`` (receipt time ns, message[, prepared[, validation]]) each, then read,
-        update, write.
+        """One cycle at ``now_ns``: ``receive`` each message, then read, update, write.
 
+        ``messages`` are (receipt time ns, message[, prepared[, validation]]), as ``controller.receive`` takes them.
         Receipt times are the controller's clock when each message reached it (at or before ``now_ns``);
         the cycle time need not be a multiple of the period (a node ticking on a real clock).
         """
