@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import threading
+import time
+import weakref
+
 import numpy as np
 import pytest
 from conftest import ROBOT_YAML
@@ -16,9 +20,10 @@ from prrr_planner.core.execution.assembly_monitor import FK_FAILED  # noqa: E402
 from prrr_planner.core.kinematics.robot import Robot  # noqa: E402
 from prrr_planner.nodes.cdr import encode_joint_trajectory  # noqa: E402
 from prrr_planner.nodes.common import stamp_key_of  # noqa: E402
-from prrr_planner.nodes.controller_node import ControllerNode, Received  # noqa: E402
+from prrr_planner.nodes.controller_node import ControllerNode  # noqa: E402
 from prrr_planner.nodes.jtc_messages import decode_jtc_message  # noqa: E402
 from prrr_planner.nodes.markers import robot_markers  # noqa: E402
+from prrr_planner.nodes.trajectory_inbox import Received  # noqa: E402
 
 ROBOT = Robot.from_yaml(ROBOT_YAML)
 
@@ -41,7 +46,7 @@ def controller(domain_id):
 
 def hand_over(node, data: bytes, receipt_ns: int) -> None:
     """What the decoder thread does with a message that reached the controller."""
-    node._received.append(Received(receipt_ns, decode_jtc_message(data), stamp_key_of(data)))
+    node.inbox._waiting.append(Received(receipt_ns, decode_jtc_message(data), stamp_key_of(data)))
 
 
 def cycle(node, t_ns: int) -> None:
@@ -105,3 +110,35 @@ def test_robot_markers_are_the_kinematics(controller):
     np.testing.assert_allclose([[q.x, q.y] for q in tri.points], np.vstack([platform, platform[:1]]), atol=1e-12)
     colours = {(m.color.r, m.color.g, m.color.b) for m in arr.markers if m.ns == "chains"}
     assert len(colours) == 3                                     # one colour per chain
+
+
+def test_a_replaced_or_refused_trajectory_is_freed_on_the_decoder_thread(controller):
+    """Freeing a long message holds the GIL: the tick retires it, the decoder thread frees it a slice at a time."""
+    node, reports = controller
+    home = node.hardware.positions.copy()
+    names = ROBOT.config.joint_names
+    t = node.loop.time_ns + 10_000_000
+    first = encode_joint_trajectory(names, 0.01 * np.arange(1, 3001), home + np.zeros((3000, 6)), None, "f")
+    late = encode_joint_trajectory(names, [0.1], home[None], None, "f", stamp=(1, 0))     # ends in the past
+    second = encode_joint_trajectory(names, [0.1], (home + 1e-3)[None], None, "f")
+    freed = {}
+
+    def watch(name: str, obj) -> None:
+        weakref.finalize(obj, lambda: freed.setdefault(name, threading.current_thread().name))
+
+    hand_over(node, first, t)
+    watch("first", node.inbox._waiting[-1].msg.points[-1])
+    hand_over(node, late, t + 10_000_000)
+    watch("late", node.inbox._waiting[-1].msg)
+    for k in range(3):
+        cycle(node, t + k * 10_000_000)
+    assert node.running is not None and len(node.running.msg.points) == 3000
+    hand_over(node, second, t + 30_000_000)
+    for k in range(3, 6):
+        cycle(node, t + k * 10_000_000)
+    assert len(node.running.msg.points) == 1                       # the first one replaced
+    deadline = time.monotonic() + 10.0
+    while len(freed) < 2 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert freed == {"first": "prrr_controller_decoder", "late": "prrr_controller_decoder"}, freed
+    assert [level for level, message, _ in reports if "refused" in message] == ["error"]

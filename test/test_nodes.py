@@ -409,23 +409,26 @@ def test_malformed_trajectories_are_refused_by_the_controller(system):
 
 
 def test_joint_states_never_stall_while_a_long_trajectory_is_validated(system):
+    """A 25,000-point trajectory decoded, validated, run, then replaced by another (the first one freed)."""
     assert wait_idle(system) is not None
     here = joints_now(system)
     n = 25_000
     times = 1e-4 * np.arange(1, n + 1)
-    positions = here + np.outer(np.linspace(0, 1, n), np.r_[0.01, 0.0, 0.0, 0.0, 0.0, 0.0])
-    n_js = len(system.inbox["joint_states"].messages)
-    mark = system.mark()
-    sent = time.time_ns()
-    system.trajectory_pub.publish(_trajectory(JOINTS, times, positions))
-    assert system.controller_status(lambda v: v.get("accepted") == "true", 60.0, since=mark) is not None
-    answered = time.time_ns()
-    assert system.controller_status(lambda v: v["message"] == "trajectory done", 30.0, since=mark) is not None
-    # The controller's own stamps (the times its 100 Hz joint states hold at), from sending to the answer.
-    stamps = np.array([stamp_ns(m) for m in system.inbox["joint_states"].messages[n_js:]])
-    window = stamps[(stamps >= sent - 50_000_000) & (stamps <= answered + 200_000_000)] / 1e6
-    assert len(window) > 10
-    assert np.diff(window).max() < 50.0, np.diff(window).max()
+    for step in (0.01, -0.01):
+        positions = here + np.outer(np.linspace(0, 1, n), np.r_[step, 0.0, 0.0, 0.0, 0.0, 0.0])
+        here = positions[-1]
+        n_js = len(system.inbox["joint_states"].messages)
+        mark = system.mark()
+        sent = time.time_ns()
+        system.trajectory_pub.publish(_trajectory(JOINTS, times, positions))
+        assert system.controller_status(lambda v: v.get("accepted") == "true", 60.0, since=mark) is not None
+        answered = time.time_ns()
+        assert system.controller_status(lambda v: v["message"] == "trajectory done", 30.0, since=mark) is not None
+        # The controller's own stamps (the times its 100 Hz joint states hold at), from sending to the answer.
+        stamps = np.array([stamp_ns(m) for m in system.inbox["joint_states"].messages[n_js:]])
+        window = stamps[(stamps >= sent - 50_000_000) & (stamps <= answered + 200_000_000)] / 1e6
+        assert len(window) > 10
+        assert np.diff(window).max() < 50.0, (step, np.diff(window).max())
 
 
 def test_invalid_parameter_changes_are_refused(system):

@@ -18,17 +18,15 @@ joint_states (sensor_msgs/JointState, out): as joint_state_broadcaster publishes
 
 The controller manager's cycle runs in a thread of its own at ``update_rate``: messages that reached
 the controller -> JTC ``receive`` (in arrival order), then hardware read -> JTC update -> hardware write
-(``core/execution/jtc.py``, ``hardware.py``). Trajectories are decoded off that thread and handed over
-under a lock, so joint_states never wait for a decode.
+(``core/execution/jtc.py``, ``hardware.py``). Trajectories are decoded, reordered and validated off that
+thread and handed over under a lock (``trajectory_inbox.py``), so joint_states never wait for a decode.
 """
 
 from __future__ import annotations
 
-import collections
-import queue
+import sys
 import threading
 import time
-from dataclasses import dataclass
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
@@ -41,7 +39,7 @@ from visualization_msgs.msg import MarkerArray
 
 from prrr_planner.core.execution.assembly_monitor import AssemblyMonitor
 from prrr_planner.core.execution.hardware import ControlLoop, Hardware
-from prrr_planner.core.execution.jtc import JointTrajectoryController, validate
+from prrr_planner.core.execution.jtc import JointTrajectoryController
 from prrr_planner.core.execution.state import RobotState
 from prrr_planner.core.kinematics.robot import Robot
 from prrr_planner.nodes import protocol
@@ -55,7 +53,6 @@ from prrr_planner.nodes.common import (
     declare,
     help_text,
     robot_id,
-    stamp_key_of,
 )
 from prrr_planner.nodes.controller_settings import (
     MS,
@@ -65,10 +62,9 @@ from prrr_planner.nodes.controller_settings import (
     joint_list,
     with_joints,
 )
-from prrr_planner.nodes.conversions import MessageError
-from prrr_planner.nodes.jtc_messages import decode_jtc_message
 from prrr_planner.nodes.markers import robot_markers
 from prrr_planner.nodes.spin import run
+from prrr_planner.nodes.trajectory_inbox import Received, TrajectoryInbox
 from prrr_planner.resources import default_robot_yaml
 
 __all__ = ["PARAMETERS", "TOPICS", "ControllerNode", "main", "robot_markers"]
@@ -80,21 +76,6 @@ TOPICS = [("in", "~/joint_trajectory", "trajectory_msgs/JointTrajectory"),
           ("out", "~/end_effector_pose", "geometry_msgs/PoseStamped"),
           ("out", "~/robot_markers", "visualization_msgs/MarkerArray"),
           ("out", "/diagnostics", "diagnostic_msgs/DiagnosticArray")]
-
-
-@dataclass(frozen=True, eq=False)
-class Received:
-    """A decoded trajectory waiting for the controller.
-
-    When it reaches it (controller clock, ns), its stamp key, its points in the controller's joint order
-    (``JointTrajectoryController.prepare``, or None) and JTC's validation of it at ``receipt_ns``.
-    """
-
-    receipt_ns: int
-    msg: object
-    key: str
-    prepared: object = None
-    validation: object = None
 
 
 class ControllerNode(Node):
@@ -121,11 +102,9 @@ class ControllerNode(Node):
         self.pub_markers = self.create_publisher(MarkerArray, "~/robot_markers", LATCHED)
         self.sub_trajectory = self.create_subscription(JointTrajectory, "~/joint_trajectory", self._on_trajectory,
                                                        TRAJECTORIES, raw=True)
-        self._lock = threading.Lock()          # the hand-over of decoded messages to the tick thread
-        self._received: collections.deque[Received] = collections.deque()
-        self._inbox: queue.Queue = queue.Queue()
-        self._decoder = threading.Thread(target=self._decode_loop, name="prrr_controller_decoder", daemon=True)
-        self._decoder.start()
+        self._lock = threading.Lock()          # the counts, kept by the decoder thread and the tick thread
+        self.inbox = TrajectoryInbox(self.jtc, lambda: self.get_parameter("max_waypoints").value,
+                                     lambda: self._delay_ns, self._refuse)
         # The controller manager's cycle runs in a thread of its own, not from an executor timer: the
         # executor also takes trajectories, parameter requests and the 1 Hz status, and nothing of that
         # may delay an update.
@@ -197,28 +176,7 @@ class ControllerNode(Node):
 
     # -- trajectories -------------------------------------------------------------------------------
     def _on_trajectory(self, data: bytes) -> None:
-        self._inbox.put((self._now_ns(), data))      # CDR bytes, decoded in arrival order off this thread
-
-    def _decode_loop(self) -> None:
-        while True:
-            item = self._inbox.get()
-            if item is None:
-                return
-            arrival_ns, data = item
-            receipt_ns = arrival_ns + self._delay_ns
-            key = stamp_key_of(data)
-            try:
-                msg = decode_jtc_message(data, self.get_parameter("max_waypoints").value)
-                prepared = self.jtc.prepare(msg)        # reordered and validated here, not in the control cycle
-                validation = validate(msg, self.jtc.params, receipt_ns)
-            except MessageError as exc:
-                self._refuse(key, str(exc))
-                continue
-            except Exception as exc:            # never let one message take the controller down
-                self._refuse(key, f"internal error {type(exc).__name__}: {exc}")
-                continue
-            with self._lock:
-                self._received.append(Received(receipt_ns, msg, key, prepared, validation))
+        self.inbox.put(self._now_ns(), data)        # CDR bytes, decoded in arrival order off this thread
 
     def _refuse(self, key: str, reason: str) -> None:
         with self._lock:                       # counted from the decoder thread and the tick thread
@@ -226,15 +184,6 @@ class ControllerNode(Node):
         self.get_logger().error(reason)
         self.diagnostics.report(protocol.EXECUTION_STATUS, "error", f"trajectory refused: {reason}",
                                 {**self._values(), **protocol.refused_values(key)})
-
-    def _due(self, now: int) -> list[Received]:
-        if not self._received:                 # the usual tick: nothing handed over (a later one waits a tick)
-            return []
-        with self._lock:
-            due = [r for r in self._received if r.receipt_ns <= now]
-            if due:
-                self._received = collections.deque(r for r in self._received if r.receipt_ns > now)
-        return due
 
     def _answer(self, due: list[Received], validations, now: int) -> None:
         """Each message's answer: refused with JTC's line, accepted by this update, or replaced within it."""
@@ -280,11 +229,13 @@ class ControllerNode(Node):
 
     def _tick(self) -> None:
         now = self._now_ns()
-        due = self._due(now)
+        due = self.inbox.due(now)
         jtc = self.jtc
         cycle = self.loop.cycle(now, [(r.receipt_ns, r.msg, r.prepared, r.validation) for r in due] if due else ())
         if due or jtc.log or jtc.taken_over is not None:      # else nothing to answer or report
+            before = self.running
             self._report_update(due, cycle.validations, now)
+            self.inbox.retire(r for r in (*due, before) if r is not self.running)
         if self.running is not None and jtc.state_error is not self._error_seen:   # the same one at rest
             self._error_seen = jtc.state_error
             self._max_error = max(self._max_error, float(np.abs(jtc.state_error.positions).max()))
@@ -390,10 +341,9 @@ class ControllerNode(Node):
 
     def destroy_node(self):
         self._stop.set()
-        self._inbox.put(None)
         if self._ticker.is_alive():
             self._ticker.join(timeout=2.0)
-        self._decoder.join(timeout=2.0)
+        self.inbox.close()
         return super().destroy_node()
 
 
@@ -403,6 +353,9 @@ HELP = help_text("controller_node", "Jazzy's joint_trajectory_controller (topic 
 
 
 def main(args=None) -> int:
+    # The tick thread gets the GIL within 1 ms of asking (Python's default: 5 ms) while the decoder thread
+    # decodes or frees a long trajectory, so each tick's few waits for it stay short.
+    sys.setswitchinterval(0.001)
     return run(ControllerNode, "prrr_controller", (ValueError, ParameterException, InvalidParameterTypeException),
                args, HELP)
 
