@@ -5,6 +5,7 @@ Each refusal is one line and exit code 2, never a traceback (nodes/spin.py).
 
 from __future__ import annotations
 
+import signal
 import subprocess
 import sys
 import time
@@ -131,6 +132,26 @@ def test_an_unknown_key_is_reported_once_with_the_nearest_name(tmp_path, domain_
         assert proc.poll() is None, text
     finally:
         assert _stop(proc) == 0, log_path.read_text()
+
+
+@pytest.mark.parametrize("module", ["planner_node", "controller_node"])
+def test_a_second_ctrl_c_while_stopping_ends_cleanly(module, tmp_path, domain_id):
+    """Ctrl-C under ros2 launch reaches a node twice (terminal and launch): exit 0, no traceback, every time."""
+    for delay in (0.002, 0.005, 0.02):         # the second one lands in the stop (killed by it: -2, traceback)
+        log_path = tmp_path / f"{module}{delay}.log"
+        with log_path.open("w") as log:
+            proc = _start(module, ["-r", "__ns:=/sigint"], domain_id, log)
+        try:
+            _wait_for(log_path, ["ready"], proc, timeout=240.0)
+            proc.send_signal(signal.SIGINT)
+            time.sleep(delay)
+            proc.send_signal(signal.SIGINT)
+            code = proc.wait(20)
+        finally:
+            if proc.poll() is None:
+                _stop(proc)
+        text = log_path.read_text()
+        assert code == 0 and "Traceback" not in text, (delay, code, text)
 
 
 def test_the_kernels_line_says_whether_they_were_compiled(tmp_path, domain_id):

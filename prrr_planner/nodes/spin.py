@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import gc
 import os
+import signal
 import sys
 import tempfile
 from pathlib import Path
@@ -144,12 +145,17 @@ def run(make_node, name: str, startup_errors: tuple[type[Exception], ...], args=
     except (_rclpy.RCLError, NameValidationException) as exc:   # e.g. -r __node:=1st or -r __ns:=bad-ns
         rclpy.try_shutdown()
         return _fatal(name, rcl_problem(exc))
-    # Everything built so far (maps, compiled kernels, rclpy's objects) lives as long as the node: out of
-    # the collector's generations, so a full collection never walks it in the middle of a path.
-    gc.collect()
-    gc.freeze()
     try:
-        rclpy.spin(node)
+        try:
+            # Everything built so far (maps, compiled kernels, rclpy's objects) lives as long as the node:
+            # out of the collector's generations, so a full collection never walks it in the middle of a path.
+            gc.collect()
+            gc.freeze()
+            rclpy.spin(node)
+        finally:
+            # Ctrl-C in a terminal reaches every node twice (from the terminal and from ros2 launch): the
+            # first one stops the node, a second one must not break the stop with a traceback.
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
