@@ -23,7 +23,7 @@ only (``--log-level <namespace>.<node>:=<level>``), not rcl's and the middleware
 import os
 
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction, RegisterEventHandler, Shutdown
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, RegisterEventHandler
 from launch.conditions import IfCondition
 from launch.event_handlers import OnProcessExit
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
@@ -101,10 +101,15 @@ def logger_name(context, namespace: str, name: str) -> str:
 
 
 def _stop_on_error(event, context):
-    """End the launch when a node exits with an error (not when the launch itself stops it)."""
+    """End the launch when a node exits with an error (not when the launch itself stops it).
+
+    Raised, not a ``Shutdown`` action: launch then prints the reason as one error line, stops the other
+    nodes and exits 1 (after a ``Shutdown`` action it exits 0, and says nothing of why).
+    """
     if event.returncode == 0 or context.is_shutdown:
         return None
-    return [Shutdown(reason=f"{event.action.name} exited with code {event.returncode}")]
+    raise RuntimeError(f"{event.action.name} exited with code {event.returncode}; stopping the launch "
+                       "(its own log lines above say why)")
 
 
 def _nodes(context):

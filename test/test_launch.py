@@ -16,7 +16,8 @@ import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
 LAUNCH_FILES = sorted((ROOT / "launch").glob("*.launch.py"))
-PRRR_ARGUMENTS = {"namespace": "", "variant": "", "map_file": "", "start_controller": "true", "log_level": "info"}
+PRRR_ARGUMENTS = {"namespace": "", "variant": "", "map_file": "", "hardware": "", "velocity_state": "",
+                  "start_controller": "true", "log_level": "info"}
 NEEDS_LAUNCH = "launch_ros is not installed (no PyPI wheels; it comes with a ROS 2 Jazzy install)"
 # All of it runs under colcon test (-m "... or package"), where a ROS 2 install also brings launch_ros.
 pytestmark = pytest.mark.package
@@ -267,7 +268,7 @@ def test_prrr_launch_arguments_reach_the_nodes():
 
 def test_multi_robot_launch_starts_each_robot_in_its_namespace():
     arguments = {a.name for a in _load("multi_robot.launch.py").generate_launch_description().get_launch_arguments()}
-    assert arguments == {"robots", "params_file", "variant", "map_file", "start_controller", "log_level"}
+    assert arguments == {"robots", *PRRR_ARGUMENTS, "params_file"} - {"namespace"}
     nodes, context = _launch("multi_robot.launch.py", params_file=PARAMS)
     assert [_summary(n, context)[1:] for n in nodes] == [
         ("planner_node", "/robot1", "/robot1/prrr_planner"), ("controller_node", "/robot1", "/robot1/prrr_controller"),
@@ -306,8 +307,8 @@ def test_a_missing_or_unreadable_params_file_stops_the_launch(launch_file, tmp_p
 
 
 def test_the_launch_ends_when_a_node_exits_with_an_error():
+    """Raised from the handler: launch prints the line, stops the other node and exits 1."""
     pytest.importorskip("launch_ros", reason=NEEDS_LAUNCH)
-    from launch.actions import Shutdown
     from launch.events.process import ProcessExited
 
     nodes, handlers, context = _visit("prrr.launch.py", params_file=PARAMS)
@@ -316,6 +317,6 @@ def test_the_launch_ends_when_a_node_exits_with_an_error():
         failed, clean = (ProcessExited(action=node, name=node.node_name, cmd=["x"], cwd=None, env=None, pid=1,
                                        returncode=code) for code in (2, 0))
         (handler,) = [h for h in handlers if h.matches(failed)]
-        actions = handler.handle(failed, context)
-        assert any(isinstance(a, Shutdown) for a in actions), actions
+        with pytest.raises(RuntimeError, match="exited with code 2; stopping the launch"):
+            handler.handle(failed, context)
         assert not handler.handle(clean, context)     # a clean stop ends only that node

@@ -588,6 +588,22 @@ def test_start_up_errors_are_one_line_and_exit_2(domain_id, tmp_path):
         assert len([line for line in text.splitlines() if "FATAL" in line or "cannot start" in line]) == 1, text
 
 
+def test_debug_level_on_the_package_loggers_shows_each_path_and_trajectory(domain_id, tmp_path):
+    """What log_level:=debug sets (--log-level <ns>.<node>:=debug): the package's lines, not rcl's."""
+    nodes = {"planner": ("planner_node", [*FAST, "--log-level", "debugged.prrr_planner:=debug"]),
+             "controller": ("controller_node", ["--log-level", "debugged.prrr_controller:=debug"])}
+    with running_nodes(nodes, domain_id=domain_id, namespace="debugged", log_dir=tmp_path) as run:
+        out = run.client.outcome(run.client.publish_path(circle((0.6, 0.45), 0.05, 30)), timeout=60.0)
+        assert out["status"] == "ok", out
+        planner, controller = run.log("planner"), run.log("controller")
+    debug = [line for text in (planner, controller) for line in text.splitlines() if "DEBUG" in line]
+    assert all("[debugged.prrr_planner]" in line or "[debugged.prrr_controller]" in line for line in debug), debug
+    assert any("path 1: 31 poses, queued" in line and "the robot at rest" in line for line in debug), planner
+    assert any("robot state, plan, motion, publish, confirmation" in line for line in debug), planner
+    assert any("points decoded, reordered and validated in" in line and line.endswith("valid") for line in debug), \
+        controller
+
+
 def test_sigterm_stops_a_running_node_with_exit_0(domain_id, tmp_path):
     with running_nodes({"controller": ("controller_node", [])}, domain_id=domain_id, namespace="sigterm",
                        log_dir=tmp_path) as run:

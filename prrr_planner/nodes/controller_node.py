@@ -104,7 +104,7 @@ class ControllerNode(Node):
                                                        TRAJECTORIES, raw=True)
         self._lock = threading.Lock()          # the counts, kept by the decoder thread and the tick thread
         self.inbox = TrajectoryInbox(self.jtc, lambda: self.get_parameter("max_waypoints").value,
-                                     lambda: self._delay_ns, self._refuse)
+                                     lambda: self._delay_ns, self._refuse, self.get_logger())
         # The controller manager's cycle runs in a thread of its own, not from an executor timer: the
         # executor also takes trajectories, parameter requests and the 1 Hz status, and nothing of that
         # may delay an update.

@@ -34,6 +34,7 @@ import numpy as np
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import InvalidParameterTypeException, ParameterException
+from rclpy.logging import LoggingSeverity
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
@@ -225,6 +226,11 @@ class PlannerNode(Node):
             # Where the robot is now decides the side of the singularities the plan must stay on.
             now = self.link.robot_now(settings)
             marks.append(time.perf_counter())
+            if self._debug:
+                moving = "moving" if now.running is not None else "at rest"
+                self.get_logger().debug(f"path {job.seq}: {len(poses)} poses, queued "
+                                        f"{(marks[0] - job.received) * 1e3:.2f} ms; the robot {moving} at the "
+                                        f"joints {np.array2string(now.joints, precision=5)}")
             plan, motion, handover = self._plan_motion(planner, poses, now, settings, marks)
             self._publish(plan, handover, settings)
             marks.append(time.perf_counter())
@@ -241,8 +247,12 @@ class PlannerNode(Node):
         limits = settings.motion.joint_limits                 # the limits motion_for_plan timed it under
         shares = peak_shares(motion.trajectory, planner.robot.config.motion_limits if limits is None else limits,
                              planner.compiled)
-        self._report(job, protocol.Outcome.OK, motion.message, plan,
-                     extra=ok_figures(job, marks, motion, handover, shares))
+        extra = ok_figures(job, marks, motion, handover, shares)
+        if self._debug:
+            self.get_logger().debug(f"path {job.seq}: robot state, plan, motion, publish, confirmation "
+                                    f"{extra['time_split_ms']} ms; {extra['trajectory_points_sent']} points sent, "
+                                    f"taking over at {extra[protocol.TAKES_OVER_AT]}")
+        self._report(job, protocol.Outcome.OK, motion.message, plan, extra=extra)
         self.pub_markers.publish(plan_markers(self.robot, plan, self.map.delta, settings.frame_id,
                                               self.get_clock().now().to_msg()))
 
@@ -289,6 +299,11 @@ class PlannerNode(Node):
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
+
+    @property
+    def _debug(self) -> bool:
+        """Whether this node logs at debug level (``--log-level <node>:=debug``, ``log_level:=debug``)."""
+        return self.get_logger().is_enabled_for(LoggingSeverity.DEBUG)
 
     # -- outputs ----------------------------------------------------------------------------------
     def _diagnose(self) -> None:

@@ -15,8 +15,11 @@ import collections
 import gc
 import queue
 import threading
+import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+
+from rclpy.logging import LoggingSeverity
 
 from prrr_planner.core.execution.jtc import JointTrajectoryController, validate
 from prrr_planner.nodes.common import stamp_key_of
@@ -50,11 +53,13 @@ class TrajectoryInbox:
     max_waypoints, delay_ns : read per message (runtime parameters): the longest accepted message, and the
         receipt delay added to the arrival time (ns).
     refuse : called with (stamp key, reason) for a message that cannot be decoded (on the decoder thread).
+    logger : the node's logger (each message at debug level).
     """
 
     def __init__(self, jtc: JointTrajectoryController, max_waypoints: Callable[[], int],
-                 delay_ns: Callable[[], int], refuse: Callable[[str, str], None]):
+                 delay_ns: Callable[[], int], refuse: Callable[[str, str], None], logger):
         self._jtc, self._max_waypoints, self._delay_ns, self._refuse = jtc, max_waypoints, delay_ns, refuse
+        self._logger = logger
         self._lock = threading.Lock()
         self._waiting: collections.deque[Received] = collections.deque()
         self._queue: queue.Queue = queue.Queue()
@@ -103,6 +108,7 @@ class TrajectoryInbox:
             arrival_ns, data = item
             receipt_ns = arrival_ns + self._delay_ns()
             key = stamp_key_of(data)
+            began = time.perf_counter()
             try:
                 msg = decode_jtc_message(data, self._max_waypoints())
                 prepared = self._jtc.prepare(msg)       # reordered and validated here, not in the control cycle
@@ -117,4 +123,8 @@ class TrajectoryInbox:
                 continue
             with self._lock:
                 self._waiting.append(Received(receipt_ns, msg, key, prepared, validation))
+            if self._logger.is_enabled_for(LoggingSeverity.DEBUG):
+                self._logger.debug(f"trajectory {key}: {len(msg.points)} points decoded, reordered and validated in "
+                                   f"{(time.perf_counter() - began) * 1e3:.2f} ms: "
+                                   f"{'valid' if validation.ok else validation.reason}")
             msg = prepared = None                       # held by the tick thread now, and retired from there
