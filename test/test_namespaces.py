@@ -38,13 +38,28 @@ def robots(tmp_path_factory):
         assert run.codes == {"planner": 0, "controller": 0}, (ns, run.codes, run.log("planner"))
 
 
+def at_rest(client, timeout: float = 10.0) -> np.ndarray:
+    """The joints once the last 10 joint states (100 ms) are one position: the robot stands still.
+
+    The "trajectory done" status and the joint states are two topics; the last joint state read when the
+    status arrives can still be on the final approach (CI: 3e-8 m before the end).
+    """
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        last = [np.array(m.position) for m in client.inbox["joint_states"].messages[-10:]]
+        if len(last) == 10 and all(np.array_equal(p, last[-1]) for p in last):
+            return last[-1]
+        time.sleep(0.02)
+    raise AssertionError(f"joint states still changing after {timeout} s")
+
+
 def test_each_path_moves_only_its_own_robot(robots):
     for run in robots.values():
         c = run.client
         assert c.controller_status(lambda v: v["state"] in ("idle", "done"), 20.0, since=c.mark()) is not None
     for target, run in robots.items():
+        before = {ns: at_rest(r.client) for ns, r in robots.items()}
         marks = {ns: len(r.client.inbox["joint_states"].messages) for ns, r in robots.items()}
-        before = {ns: np.array(r.client.inbox["joint_states"].messages[-1].position) for ns, r in robots.items()}
         client = run.client
         mark = client.mark()
         out = client.outcome(client.publish_path(circle((0.6 + 0.02 * len(target), 0.45), 0.05, 30)), timeout=60.0)

@@ -136,6 +136,9 @@ def run(make_node, name: str, startup_errors: tuple[type[Exception], ...], args=
             rclpy.init(args=argv)
     except _rclpy.RCLError as exc:         # rcl parses --ros-args here: -p without a value, a bad remap, ...
         return _fatal(name, rcl_problem(exc))
+    # The executor rclpy.spin uses, built before the node says it is ready: a Ctrl-C that lands in its
+    # construction leaves a half-built executor whose __del__ prints a traceback.
+    rclpy.get_global_executor()
     try:
         node = make_node()
     except startup_errors as exc:
