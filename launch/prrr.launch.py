@@ -128,7 +128,9 @@ def _nodes(context):
                       condition=IfCondition(LaunchConfiguration("start_controller")))
     actions = []
     for node in (planner, controller):
-        actions += [node, RegisterEventHandler(OnProcessExit(target_action=node, on_exit=_stop_on_error))]
+        # Registered before the node starts, so the node's own exit handlers (they flush its last output)
+        # come first: launch runs the newest handlers first, and this one raises.
+        actions += [RegisterEventHandler(OnProcessExit(target_action=node, on_exit=_stop_on_error)), node]
     return actions
 
 

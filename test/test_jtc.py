@@ -8,6 +8,8 @@ Tests named after a JTC test restate the expectations of
 
 from __future__ import annotations
 
+import gc
+import weakref
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -375,3 +377,18 @@ def test_a_message_validated_beforehand_is_taken_or_refused_as_if_validated_in_t
             np.testing.assert_array_equal(a[1], b[1])
         else:
             assert a == b
+
+
+def test_a_message_prepared_beforehand_is_not_kept_once_a_hold_replaced_it():
+    """The node frees a replaced message off the control cycle; the controller must then hold no reference."""
+    points = [[3.3, 4.4, 6.6], [7.7, 8.8, 9.9], [10.10, 11.11, 12.12]]
+    c, state = activated(params(cmd_timeout=0.1))
+    m = published(250 * MS, points, [[0.01] * 3, [0.05] * 3, [0.06] * 3])
+    prepared = c.prepare(m)
+    gone = [weakref.ref(m), weakref.ref(prepared[1])]
+    c.receive(m, T0, prepared)
+    del m, prepared
+    run(c, state, T0 + 10 * MS, 1000 * MS, mirror=True)
+    assert c.holding and len(c.trajectory.points) == 1                   # the command timeout's hold
+    gc.collect()
+    assert [ref() for ref in gone] == [None, None]

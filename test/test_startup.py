@@ -154,6 +154,24 @@ def test_a_second_ctrl_c_while_stopping_ends_cleanly(module, tmp_path, domain_id
         assert code == 0 and "Traceback" not in text, (delay, code, text)
 
 
+def test_ctrl_c_while_the_kernels_compile_ends_cleanly(tmp_path, domain_id):
+    """A first start compiles for minutes; Ctrl-C in it stops the node with exit 0 and no traceback."""
+    log_path = tmp_path / "planner.log"
+    with log_path.open("w") as log:
+        proc = _start("planner_node", ["-r", "__ns:=/interrupted"], domain_id, log,
+                      NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    try:
+        time.sleep(4.0)                        # rclpy is up, the kernels are compiling (an empty cache)
+        assert proc.poll() is None and "ready" not in log_path.read_text(), log_path.read_text()
+        proc.send_signal(signal.SIGINT)
+        code = proc.wait(30)
+    finally:
+        if proc.poll() is None:
+            _stop(proc)
+    text = log_path.read_text()
+    assert code == 0 and "Traceback" not in text, (code, text)
+
+
 def test_the_kernels_line_says_whether_they_were_compiled(tmp_path, domain_id):
     """A fresh numba cache: the first start compiles, the second loads what the first cached."""
     cache = tmp_path / "numba"

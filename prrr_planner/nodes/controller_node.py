@@ -321,10 +321,10 @@ class ControllerNode(Node):
 
     # -- diagnostics ------------------------------------------------------------------------------------
     def _values(self) -> dict:
-        hw = self.settings.hardware
+        hw, running = self.settings.hardware, self.running     # read once: the decoder thread calls this too
         return {"state": self.state, "reason": self.reason, "pose": " ".join(f"{v:.9f}" for v in self.pose),
                 "hardware": hw.model, "state_interfaces": " ".join(hw.state_interfaces),
-                "running_trajectory": self.running.key if self.running is not None else "",
+                "running_trajectory": running.key if running is not None else "",
                 "max_joint_error": f"{self._max_error:.3e}", "min_dexterity": f"{self.monitor.min_dexterity:.4f}",
                 "trajectories_executed": self.executed, "trajectories_accepted": self.accepted,
                 "trajectories_refused": self.refused, "clock_offset_ms": f"{self._offset_ns / MS:g}"}

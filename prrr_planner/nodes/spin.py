@@ -113,6 +113,16 @@ def _stderr_held():
                 sys.stderr.flush()
 
 
+def _ignore_sigint() -> None:
+    """SIGINT ignored from now on; ``signal.signal`` first raises a SIGINT already pending, so retry."""
+    while True:
+        try:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            return
+        except KeyboardInterrupt:
+            continue
+
+
 def _fatal(name: str, problem: str) -> int:
     print(f"[FATAL] [{name}]: cannot start: {problem}", file=sys.stderr)
     return EXIT_CONFIG
@@ -138,9 +148,12 @@ def run(make_node, name: str, startup_errors: tuple[type[Exception], ...], args=
         return _fatal(name, rcl_problem(exc))
     # The executor rclpy.spin uses, built before the node says it is ready: a Ctrl-C that lands in its
     # construction leaves a half-built executor whose __del__ prints a traceback.
-    rclpy.get_global_executor()
     try:
+        rclpy.get_global_executor()
         node = make_node()
+    except KeyboardInterrupt:              # Ctrl-C while starting (the first start compiles for minutes)
+        rclpy.try_shutdown()
+        return 0
     except startup_errors as exc:
         rclpy.logging.get_logger(name).fatal(f"cannot start: {exc}")
         rclpy.try_shutdown()
@@ -158,7 +171,7 @@ def run(make_node, name: str, startup_errors: tuple[type[Exception], ...], args=
         finally:
             # Ctrl-C in a terminal reaches every node twice (from the terminal and from ros2 launch): the
             # first one stops the node, a second one must not break the stop with a traceback.
-            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            _ignore_sigint()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:

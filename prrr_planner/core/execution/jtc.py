@@ -167,7 +167,7 @@ class JointTrajectoryController:
         self._at_rest = False
         if self._latest is not self._source:
             self._source = self.taken_over = self._latest
-            prepared = self._prepared
+            prepared, self._prepared = self._prepared, None    # used once: a hold must not keep a long one alive
             if prepared is not None and prepared[0] is self._latest:
                 local, buffer = prepared[1], prepared[2]       # reordered beforehand, off the control cycle
                 if buffer is not None:
