@@ -154,22 +154,33 @@ def test_a_second_ctrl_c_while_stopping_ends_cleanly(module, tmp_path, domain_id
         assert code == 0 and "Traceback" not in text, (delay, code, text)
 
 
-def test_ctrl_c_while_the_kernels_compile_ends_cleanly(tmp_path, domain_id):
-    """A first start compiles for minutes; Ctrl-C in it stops the node with exit 0 and no traceback."""
-    log_path = tmp_path / "planner.log"
-    with log_path.open("w") as log:
-        proc = _start("planner_node", ["-r", "__ns:=/interrupted"], domain_id, log,
-                      NUMBA_CACHE_DIR=str(tmp_path / "numba"))
-    try:
-        time.sleep(4.0)                        # rclpy is up, the kernels are compiling (an empty cache)
-        assert proc.poll() is None and "ready" not in log_path.read_text(), log_path.read_text()
-        proc.send_signal(signal.SIGINT)
-        code = proc.wait(30)
-    finally:
-        if proc.poll() is None:
-            _stop(proc)
-    text = log_path.read_text()
-    assert code == 0 and "Traceback" not in text, (code, text)
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_stop_while_starting_ends_cleanly(sig, tmp_path, domain_id):
+    """A first start compiles for minutes; Ctrl-C or SIGTERM in it: exit 0, no traceback, no fatal line.
+
+    rclpy's handler shuts its context down at once (for SIGTERM without a KeyboardInterrupt), so the node
+    then fails on the closed context (CI14: "Failed to create subscription: rcl node's context is invalid",
+    reported as a bad command line). The signal goes once the first kernel is in the (empty) cache: rclpy is
+    up, the node is being built.
+    """
+    for after in (0.0, 1.0):
+        cache = tmp_path / f"numba{after}"
+        log_path = tmp_path / f"planner{after}.log"
+        with log_path.open("w") as log:
+            proc = _start("planner_node", ["-r", "__ns:=/interrupted"], domain_id, log, NUMBA_CACHE_DIR=str(cache))
+        try:
+            deadline = time.monotonic() + 120.0
+            while not any(cache.rglob("*.nbi")) and time.monotonic() < deadline and proc.poll() is None:
+                time.sleep(0.05)
+            time.sleep(after)
+            assert proc.poll() is None and "ready" not in log_path.read_text(), log_path.read_text()
+            proc.send_signal(sig)
+            code = proc.wait(30)
+        finally:
+            if proc.poll() is None:
+                _stop(proc)
+        text = log_path.read_text()
+        assert code == 0 and "Traceback" not in text and "FATAL" not in text, (after, code, text)
 
 
 def test_the_kernels_line_says_whether_they_were_compiled(tmp_path, domain_id):

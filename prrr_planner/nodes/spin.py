@@ -154,13 +154,17 @@ def run(make_node, name: str, startup_errors: tuple[type[Exception], ...], args=
     except KeyboardInterrupt:              # Ctrl-C while starting (the first start compiles for minutes)
         rclpy.try_shutdown()
         return 0
-    except startup_errors as exc:
-        rclpy.logging.get_logger(name).fatal(f"cannot start: {exc}")
+    except Exception as exc:
+        stopped = not rclpy.ok()           # SIGINT or SIGTERM shut rclpy down while the node was being built
         rclpy.try_shutdown()
-        return EXIT_CONFIG
-    except (_rclpy.RCLError, NameValidationException) as exc:   # e.g. -r __node:=1st or -r __ns:=bad-ns
-        rclpy.try_shutdown()
-        return _fatal(name, rcl_problem(exc))
+        if stopped:
+            return 0
+        if isinstance(exc, startup_errors):
+            rclpy.logging.get_logger(name).fatal(f"cannot start: {exc}")
+            return EXIT_CONFIG
+        if isinstance(exc, (_rclpy.RCLError, NameValidationException)):   # e.g. -r __node:=1st, -r __ns:=bad-ns
+            return _fatal(name, rcl_problem(exc))
+        raise
     try:
         try:
             # Everything built so far (maps, compiled kernels, rclpy's objects) lives as long as the node:
