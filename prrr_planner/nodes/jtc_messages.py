@@ -10,8 +10,6 @@ reach a real JTC. Undecodable bytes and more points than ``max_points`` raise
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from prrr_planner.core.execution.jtc_validation import JointTrajectory
@@ -39,18 +37,3 @@ def decode_jtc_message(data, max_points: int | None = None) -> JointTrajectory:
     """Decode serialized JointTrajectory bytes into the JTC model's message; see the module docstring."""
     return jtc_trajectory(decode_trajectory_arrays(data, max_points))
 
-
-def points_of(*messages) -> list:
-    """The points of the messages (None skipped) as one list: holding them lets the messages go cheaply."""
-    return [p for m in messages if m is not None for p in m.points]
-
-
-def free_in_slices(points: list, size: int = 1000) -> None:
-    """Drop ``points`` ``size`` at a time, letting other threads run in between.
-
-    A 25,000-point message freed at once holds the GIL for ~50 ms (its ~100,000 arrays go in one call),
-    and a control cycle waiting for the GIL with it; a slice of 1,000 takes ~1 ms.
-    """
-    while points:
-        del points[-size:]
-        time.sleep(0)                           # releases the GIL: a thread waiting for it runs now

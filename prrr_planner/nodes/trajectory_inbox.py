@@ -24,9 +24,25 @@ from rclpy.logging import LoggingSeverity
 from prrr_planner.core.execution.jtc import JointTrajectoryController, validate
 from prrr_planner.nodes.common import stamp_key_of
 from prrr_planner.nodes.conversions import MessageError
-from prrr_planner.nodes.jtc_messages import decode_jtc_message, free_in_slices, points_of
+from prrr_planner.nodes.jtc_messages import decode_jtc_message
 
 LONG_MESSAGE = 1000     # points: a decoded message this long leaves the garbage collector's generations
+
+
+def _points_of(*messages) -> list:
+    """The points of the messages (None skipped) as one list: holding them lets the messages go cheaply."""
+    return [p for m in messages if m is not None for p in m.points]
+
+
+def _free_in_slices(points: list, size: int = 1000) -> None:
+    """Drop ``points`` ``size`` at a time, letting other threads run in between.
+
+    A 25,000-point message freed at once holds the GIL for ~50 ms (its ~100,000 arrays go in one call),
+    and a control cycle waiting for the GIL with it; a slice of 1,000 takes ~1 ms.
+    """
+    while points:
+        del points[-size:]
+        time.sleep(0)                           # releases the GIL: a thread waiting for it runs now
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,9 +117,9 @@ class TrajectoryInbox:
             if item is None:
                 return
             if isinstance(item, Received):
-                points = points_of(item.msg, item.prepared[1] if item.prepared is not None else None)
+                points = _points_of(item.msg, item.prepared[1] if item.prepared is not None else None)
                 item = None                             # the messages go; their points are freed a slice at a time
-                free_in_slices(points)
+                _free_in_slices(points)
                 continue
             arrival_ns, data = item
             receipt_ns = arrival_ns + self._delay_ns()
