@@ -312,6 +312,20 @@ def test_cache_directory_preference(monkeypatch, tmp_path):
     assert jit.cache_candidates() == [tmp_path / "home" / ".cache" / "prrr_planner" / "numba"]
 
 
+def test_cache_key_follows_the_contents_of_every_core_source(tmp_path):
+    """numba checks a kernel's own file only; a change in a file it calls into must move the whole cache."""
+    core = ROOT / "prrr_planner" / "core"
+    copy = tmp_path / "core"
+    shutil.copytree(core, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    key = jit.sources_key(copy)
+    assert key == jit.sources_key(core) and jit.KERNEL_CACHE_DIR.endswith(f"core-{key}")
+    callee = copy / "execution" / "timing_compiled.py"
+    os.utime(callee, (1, 1))                              # a new time stamp alone (a reinstall) keeps the key
+    assert jit.sources_key(copy) == key
+    callee.write_text(callee.read_text().replace("need * slow", "need * slow * 1.0"))
+    assert jit.sources_key(copy) != key
+
+
 # -- installed read-only, fallback without numba (subprocesses: a fresh interpreter each) -------------
 PLAN = textwrap.dedent("""
     import sys, warnings
@@ -395,7 +409,7 @@ def test_read_only_install_compiles_once_per_user(tmp_path):
         _make_writable(tmp_path)
     expected = tmp_path / "home" / ".cache" / "prrr_planner" / "numba"
     assert first["cache_dir"] == f"{expected} caching True available True"
-    assert any(expected.rglob("spso_compiled._spso_kernel-*.nbi"))
+    assert any((expected / f"core-{jit.sources_key()}").rglob("spso_compiled._spso_kernel-*.nbi"))
     assert not any(site.rglob("*.nbi"))                  # nothing written into the installed package
     assert first["hits"] == "0" and int(second["hits"]) >= 1
     assert first["warnings"] == second["warnings"] == "0"

@@ -8,6 +8,10 @@ read-only package still compiles only once per user:
    (``~/.cache/prrr_planner/numba`` without XDG_CACHE_HOME), exported as ``NUMBA_CACHE_DIR``;
 3. else numba's own locations (next to the sources, then its user-wide directory).
 
+The kernels go to a subdirectory of it named by a digest of the core's sources (:func:`sources_key`):
+numba checks a cached kernel against the time stamp of its own file only, so after an edit or an
+upgrade of one file the kernels of other files that call into it would load stale machine code.
+
 numba raises at decoration time when none of them is writable; :func:`jit` then compiles without a
 cache (every process compiles again, about 9 s on the project machine) and warns once. If numba
 cannot be imported at all, ``jit.numba`` is None and :func:`jit` returns the plain Python function,
@@ -17,6 +21,7 @@ so importing the core never fails; the planner then uses the numpy reference (se
 
 from __future__ import annotations
 
+import hashlib
 import os
 import tempfile
 import warnings
@@ -61,7 +66,19 @@ def _choose_cache_dir() -> str | None:
     return None
 
 
+def sources_key(root: Path | None = None) -> str:
+    """Digest (16 hex digits) of every ``.py`` file below ``root`` (the core): names and contents, not times."""
+    root = Path(__file__).parent if root is None else Path(root)
+    digest = hashlib.sha1()
+    for path in sorted(root.rglob("*.py")):
+        digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()[:16]
+
+
 CACHE_DIR = _choose_cache_dir()               # before numba reads its configuration
+# Where numba writes: set on numba's configuration only, so that child processes inherit CACHE_DIR
+# (NUMBA_CACHE_DIR) itself and add the same subdirectory once.
+KERNEL_CACHE_DIR = None if CACHE_DIR is None else str(Path(CACHE_DIR) / f"core-{sources_key()}")
 
 try:
     import numba
@@ -72,8 +89,8 @@ except Exception as exc:                      # not installed, or broken against
 else:
     IMPORT_ERROR = ""
     objmode = numba.objmode                   # the kernels read the clock through it (time budget)
-    if CACHE_DIR is not None and numba.config.CACHE_DIR != CACHE_DIR:
-        numba.config.CACHE_DIR = CACHE_DIR    # numba was imported before us and read no directory
+    if KERNEL_CACHE_DIR is not None:
+        numba.config.CACHE_DIR = KERNEL_CACHE_DIR
 
 _cache_ok = True
 
