@@ -142,6 +142,16 @@ def test_rest_at_both_ends_and_continuous_acceleration(paths, compiled):
     assert np.all(np.abs(np.diff(a, axis=0)) <= jmax * 1e-3 * (1 + 1e-6) + 1e-9)
 
 
+@pytest.mark.parametrize("compiled", MODES)
+def test_a_jerk_limit_met_at_the_rest_ends_in_few_rounds(paths, compiled):
+    """Near rest the jerk bound barely reaches: the end pieces dip x by the jerk's own need, not SLOW_DOWN a round."""
+    q = paths["reconfiguration"]
+    lim = limits(True)
+    timing = tm.time_optimal(q, lim, compiled=compiled)
+    assert_within(timing, q, lim)
+    assert timing.rounds <= 2 and timing.stretch == 1.0
+
+
 def toppra_duration(q, s, lim, gridpoints):
     ta = pytest.importorskip("toppra")
     import toppra.algorithm as algo

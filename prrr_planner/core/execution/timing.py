@@ -231,10 +231,11 @@ def _slow_down(ratio, x, cap, jscale, width: int, jerky: bool) -> bool:
     each side, down to the factor the violation needs at its centre. With jerk limits (``jerky``) a
     segment beyond its jerk limit mostly tightens the jerk bound ``jscale`` (N,) of :func:`jerk_smoothed`
     by the same kind of dip (lowering x alone would make a new change of s̈ there); x then dips by
-    ``SLOW_DOWN`` only, for the jerk terms that s̈ does not change (q''' ṡ³). The first and the last
-    segment are the exception: they start and stop at rest, where the jerk bound does not reach
-    (:func:`~.timing_jerk.rest_caps` caps x there), so their x dips by the jerk's own need, as without
-    jerk limits (a dip of ``SLOW_DOWN`` alone takes the jerk there down by about 1.5 % a round).
+    ``SLOW_DOWN`` only, for the jerk terms that s̈ does not change (q''' ṡ³). The pieces of the path's
+    first and last segment (split by the ``END_POINTS`` inserted there) are the exception: the motion
+    starts and stops at rest there, where the jerk bound barely reaches (:func:`~.timing_jerk.rest_caps`
+    caps x), so their x dips by the jerk's own need, as without jerk limits (a dip of ``SLOW_DOWN``
+    alone takes their jerk down by about 1.5 % a round).
     """
     over = (ratio > 1.0).any(axis=0)
     if not over.any():
@@ -242,7 +243,7 @@ def _slow_down(ratio, x, cap, jscale, width: int, jerky: bool) -> bool:
     with np.errstate(divide="ignore"):
         jerk_need = ratio[2] ** (-2.0 / 3.0)
         if jerky:
-            jerk_need[1:-1] = 1.0
+            jerk_need[END_POINTS + 1:len(jerk_need) - END_POINTS - 1] = 1.0
         need = np.min(np.stack([ratio[0] ** -2.0, ratio[1] ** -1.0, jerk_need]), axis=0)
         jneed = np.where(jerky & (ratio[2] > 1.0), SLOW_DOWN / ratio[2], 1.0)
     need = np.minimum(np.minimum(need, 1.0) * SLOW_DOWN, 1.0)

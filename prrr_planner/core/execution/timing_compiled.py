@@ -182,7 +182,7 @@ def _slow_down(ratio, x, cap, jscale, width, slow, jerky):
         if rj > 1.0:
             if jerky:
                 jneed = slow / rj
-            if not jerky or i == 0 or i == n - 2:
+            if not jerky or i <= END_POINTS or i >= n - 2 - END_POINTS:
                 need = min(need, rj ** (-2.0 / 3.0))
         need = min(need * slow, 1.0)
         for off in range(-width, width + 2):
