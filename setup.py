@@ -33,8 +33,8 @@ setup(
         "console_scripts": [
             # One name per tool. setup.cfg installs them into lib/prrr_planner, where `ros2 run prrr_planner
             # <name>` finds them; a pip install puts the same names into the environment's bin/.
-            "planner_node = prrr_planner.nodes.planner_node:main",
-            "controller_node = prrr_planner.nodes.controller_node:main",
+            "planner_node = prrr_planner.nodes.start:planner_node",
+            "controller_node = prrr_planner.nodes.start:controller_node",
             "demo = prrr_planner.tools.demo:main",
             "build_map = prrr_planner.tools.build_map:main",
             "plot_map = prrr_planner.tools.plot_map:main",

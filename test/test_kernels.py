@@ -313,7 +313,7 @@ def test_cache_directory_preference(monkeypatch, tmp_path):
 
 
 def test_cache_key_follows_the_contents_of_every_core_source(tmp_path):
-    """numba checks a kernel's own file only; a change in a file it calls into must move the whole cache."""
+    """A change in a file that kernels of other files call into must move the whole cache (numba checks its own)."""
     core = ROOT / "prrr_planner" / "core"
     copy = tmp_path / "core"
     shutil.copytree(core, copy, ignore=shutil.ignore_patterns("__pycache__"))

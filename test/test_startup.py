@@ -154,6 +154,40 @@ def test_a_second_ctrl_c_while_stopping_ends_cleanly(module, tmp_path, domain_id
         assert code == 0 and "Traceback" not in text, (delay, code, text)
 
 
+@pytest.mark.parametrize("module", ["planner_node", "controller_node"])
+def test_a_ctrl_c_while_the_modules_import_ends_cleanly(module, tmp_path, domain_id):
+    """The executables' entry (nodes/start.py): a Ctrl-C in the first ~2 s (numpy, rclpy, numba importing).
+
+    Twice, as under ros2 launch (terminal and launch); exit 0 and no traceback (before: a KeyboardInterrupt
+    traceback from the middle of an import, exit -2).
+    """
+    for after in (0.3, 0.8):
+        log_path = tmp_path / f"{module}{after}.log"
+        with log_path.open("w") as log:
+            proc = subprocess.Popen([sys.executable, "-m", "prrr_planner.nodes.start", module, "--ros-args",
+                                     "-r", "__ns:=/importing"], env=ros_environment(domain_id), stdout=log,
+                                    stderr=subprocess.STDOUT)
+        try:
+            time.sleep(after)
+            assert proc.poll() is None, log_path.read_text()
+            proc.send_signal(signal.SIGINT)
+            time.sleep(0.005)
+            proc.send_signal(signal.SIGINT)
+            code = proc.wait(30)
+        finally:
+            if proc.poll() is None:
+                _stop(proc)
+        text = log_path.read_text()
+        assert code == 0 and "Traceback" not in text, (after, code, text)
+
+
+def test_the_entry_without_a_node_name_says_how_to_call_it():
+    proc = subprocess.run([sys.executable, "-m", "prrr_planner.nodes.start"], capture_output=True, text=True,
+                          timeout=60)
+    lines = (proc.stdout + proc.stderr).strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1 and "planner_node" in lines[0], lines
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_a_stop_while_starting_ends_cleanly(sig, tmp_path, domain_id):
     """A first start compiles for minutes; Ctrl-C or SIGTERM in it: exit 0, no traceback, no fatal line.

@@ -46,8 +46,8 @@ def ros_environment(domain_id: int | None = None) -> dict:
 
 
 def start_node(module: str, *ros_args: str, domain_id: int | None = None, log=None) -> subprocess.Popen:
-    """Start ``python -m prrr_planner.nodes.<module>`` with ``--ros-args`` as a separate process."""
-    cmd = [sys.executable, "-m", f"prrr_planner.nodes.{module}"]
+    """Start the node ``module`` (:mod:`prrr_planner.nodes.start`) with ``--ros-args`` as a separate process."""
+    cmd = [sys.executable, "-m", "prrr_planner.nodes.start", module]
     if ros_args:
         cmd += ["--ros-args", *ros_args]
     return subprocess.Popen(cmd, env=ros_environment(domain_id), stdout=log or subprocess.DEVNULL,
