@@ -20,13 +20,13 @@ import numpy as np
 from scipy.interpolate import CubicHermiteSpline, make_interp_spline
 
 from .. import jit
-from ..kinematics.angles import wrap_angle
 from ..kinematics.limits import JointLimits
 from ..kinematics.robot import Robot
 from .reconfiguration import Reconfiguration, search
 from .settings import MotionSettings
 from .stop import smooth_stop
 from .timing import path_parameter, path_speed_limit, quintic_coefficients, time_optimal
+from .waypoints import waypoint_positions
 
 CORNER_COS = np.cos(np.deg2rad(20.0))   # a turn sharper than this between two steps is a corner
 
@@ -164,15 +164,6 @@ class TrajectoryResult:
         return self.trajectory is not None
 
 
-def _unwrap_from(theta: np.ndarray, start: np.ndarray) -> np.ndarray:
-    """θ (T, 3) made continuous along the rows, with its first row the closest to ``start``."""
-    first = start + wrap_angle(theta[0] - start)
-    p = np.vstack([first, theta])
-    if np.all(np.abs(np.diff(p, axis=0)) < np.pi):     # np.unwrap's result where no step needs a correction
-        return p[1:] + 0.0
-    return np.unwrap(p, axis=0)[1:]
-
-
 def pieces_at_corners(c: np.ndarray, corner: float = CORNER_COS) -> list[slice]:
     """Index ranges of ``c`` (N, d) between corners, each piece sharing its end with the next.
 
@@ -291,18 +282,7 @@ def build_trajectory(robot: Robot, plan, start, settings: MotionSettings, *, lim
         return TrajectoryResult(None, reconf.message, reconf)
     poses = np.vstack([reconf.poses, _whole_turns_on(path_poses[1:], reconf.poses[-1, 2] - path_poses[0, 2])])
     lams = np.vstack([reconf.lambdas, np.broadcast_to(lam, (len(path_poses) - 1, 3))])
-    theta, ok = _waypoint_joints(robot, poses, lams, compiled)
-    if not ok.all():
-        i = int(np.argmax(~ok))
-        return TrajectoryResult(None, f"waypoint {i} at ({poses[i, 0]:.3f}, {poses[i, 1]:.3f}) m is unreachable",
-                                reconf)
-    positions = np.hstack([lams, _unwrap_from(theta, rest_joints[3:])])
-    off = np.abs(positions[0] - rest_joints).max()
-    if off > 1e-6:
-        return TrajectoryResult(None, f"the start pose does not match the start joints (off by {off:.3g}); "
-                                      "the robot state is inconsistent", reconf)
-    positions[0] = rest_joints           # the first waypoint is the robot's own state, exactly
-    problem = _outside_limits(robot, positions)
+    positions, problem = waypoint_positions(robot, poses, lams, rest_joints, compiled)
     if problem:
         return TrajectoryResult(None, problem, reconf)
     try:
@@ -320,17 +300,6 @@ def build_trajectory(robot: Robot, plan, start, settings: MotionSettings, *, lim
                             f"{how}reconfiguration ({reconf.message}) then the path", reconf)
 
 
-def _waypoint_joints(robot: Robot, poses: np.ndarray, lams: np.ndarray, compiled) -> tuple[np.ndarray, np.ndarray]:
-    """θ (N, 3) of the waypoints (NaN where unreachable) and whether each is reachable (N,), by IK."""
-    if jit.use_compiled(compiled):
-        from ..kinematics.compiled import inverse_kinematics_rows
-        from ..kinematics.geometry import kernel_geometry
-        c = np.ascontiguousarray
-        return inverse_kinematics_rows(c(poses, dtype=np.float64), c(lams, dtype=np.float64), kernel_geometry(robot))
-    ik = robot.ik_from_state(robot.state(poses, lams))
-    return ik.theta, ik.feasible
-
-
 def _whole_turns_on(poses: np.ndarray, offset: float) -> np.ndarray:
     """``poses`` (n, 3) with φ shifted by the whole turns (2π) in ``offset`` [rad].
 
@@ -340,16 +309,6 @@ def _whole_turns_on(poses: np.ndarray, offset: float) -> np.ndarray:
     if turns == 0:
         return poses
     return poses + [0.0, 0.0, 2.0 * np.pi * turns]
-
-
-def _outside_limits(robot: Robot, positions: np.ndarray) -> str:
-    lower, upper = robot.config.joint_limits()
-    outside = (positions < lower) | (positions > upper)
-    if not outside.any():
-        return ""
-    i, j = np.argwhere(outside)[0]
-    return (f"waypoint {i}: {robot.config.joint_names[j]} = {positions[i, j]:.4f} would leave its limits "
-            f"[{lower[j]:.4f}, {upper[j]:.4f}]")
 
 
 def _timed_motion(robot: Robot, poses, positions, k: int, limits: JointLimits, settings: MotionSettings,
