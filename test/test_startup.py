@@ -90,7 +90,8 @@ def test_refusals_name_the_parameter_not_the_settings_class():
 
 
 def _start(module: str, args: list[str], domain_id: int, log, **env) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", f"prrr_planner.nodes.{module}", "--ros-args", *args],
+    """The node as ros2 run and the tools start it (nodes/start.py)."""
+    return subprocess.Popen([sys.executable, "-m", "prrr_planner.nodes.start", module, "--ros-args", *args],
                             env={**ros_environment(domain_id), **env}, stdout=log, stderr=subprocess.STDOUT)
 
 
@@ -161,12 +162,10 @@ def test_a_ctrl_c_while_the_modules_import_ends_cleanly(module, tmp_path, domain
     Twice, as under ros2 launch (terminal and launch); exit 0 and no traceback (before: a KeyboardInterrupt
     traceback from the middle of an import, exit -2).
     """
-    for after in (0.3, 0.8):
+    for after in (0.3, 0.8, 1.3):
         log_path = tmp_path / f"{module}{after}.log"
         with log_path.open("w") as log:
-            proc = subprocess.Popen([sys.executable, "-m", "prrr_planner.nodes.start", module, "--ros-args",
-                                     "-r", "__ns:=/importing"], env=ros_environment(domain_id), stdout=log,
-                                    stderr=subprocess.STDOUT)
+            proc = _start(module, ["-r", "__ns:=/importing"], domain_id, log)
         try:
             time.sleep(after)
             assert proc.poll() is None, log_path.read_text()
@@ -188,14 +187,16 @@ def test_the_entry_without_a_node_name_says_how_to_call_it():
     assert proc.returncode == 2 and len(lines) == 1 and "planner_node" in lines[0], lines
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_a_stop_while_starting_ends_cleanly(sig, tmp_path, domain_id):
+@pytest.mark.parametrize("sig, twice", [(signal.SIGINT, False), (signal.SIGINT, True), (signal.SIGTERM, False)],
+                         ids=["SIGINT", "SIGINT-twice", "SIGTERM"])
+def test_a_stop_while_starting_ends_cleanly(sig, twice, tmp_path, domain_id):
     """A first start compiles for minutes; Ctrl-C or SIGTERM in it: exit 0, no traceback, no fatal line.
 
     rclpy's handler shuts its context down at once (for SIGTERM without a KeyboardInterrupt), so the node
     then fails on the closed context (CI14: "Failed to create subscription: rcl node's context is invalid",
     reported as a bad command line). The signal goes once the first kernel is in the (empty) cache: rclpy is
-    up, the node is being built.
+    up, the node is being built. Under ros2 launch a Ctrl-C comes twice (terminal and launch): a second one
+    30 ms later landed in the stop (exit -2, or a traceback from a ``__del__``).
     """
     for after in (0.0, 1.0):
         cache = tmp_path / f"numba{after}"
@@ -209,12 +210,16 @@ def test_a_stop_while_starting_ends_cleanly(sig, tmp_path, domain_id):
             time.sleep(after)
             assert proc.poll() is None and "ready" not in log_path.read_text(), log_path.read_text()
             proc.send_signal(sig)
+            if twice:
+                time.sleep(0.03)
+                proc.send_signal(sig)
             code = proc.wait(30)
         finally:
             if proc.poll() is None:
                 _stop(proc)
         text = log_path.read_text()
-        assert code == 0 and "Traceback" not in text and "FATAL" not in text, (after, code, text)
+        assert code == 0 and "Traceback" not in text and "FATAL" not in text and "Exception" not in text, \
+            (after, code, text)
 
 
 def test_the_kernels_line_says_whether_they_were_compiled(tmp_path, domain_id):

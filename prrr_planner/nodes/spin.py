@@ -22,6 +22,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
 from prrr_planner.core.kinematics.config import yaml_problem
+from prrr_planner.nodes.start import first_sigint_stops
 
 EXIT_CONFIG = 2                # a configuration the node refuses (bad parameter, file, command line or robot)
 PARAMETERS_KEY = "ros__parameters"
@@ -141,6 +142,8 @@ def run(make_node, name: str, startup_errors: tuple[type[Exception], ...], args=
     problem = params_file_problem(argv)
     if problem:
         return _fatal(name, problem)
+    # Before rclpy.init, which chains its handler to this one: a second SIGINT never lands in the stop.
+    signal.signal(signal.SIGINT, first_sigint_stops)
     try:
         with _stderr_held():
             rclpy.init(args=argv)

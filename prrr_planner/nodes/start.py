@@ -11,22 +11,58 @@ imports nothing heavy itself.
 
 from __future__ import annotations
 
+import atexit
 import importlib
+import os
 import signal
 import sys
 
 NODES = ("planner_node", "controller_node")
 
+_stopped = False              # a SIGINT has stopped this process
+
+
+def first_sigint_stops(signum=None, frame=None) -> None:
+    """SIGINT handler: the first one stops the process (KeyboardInterrupt), every later one is ignored.
+
+    Ctrl-C under ros2 launch reaches a node twice (from the terminal and from launch), a few ms apart; the
+    second must not land in the stop (a traceback from a ``__del__``, or exit -2 once the interpreter has
+    reset its handlers). rclpy's own handler, installed over this one, calls it after shutting rclpy down.
+    """
+    global _stopped
+    _stopped = True
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    raise KeyboardInterrupt
+
 
 def run_node(name: str) -> int:
     """Import ``prrr_planner.nodes.<name>`` and return its ``main()``; a Ctrl-C before it serves: 0."""
+    signal.signal(signal.SIGINT, first_sigint_stops)
     try:
-        main = importlib.import_module(f"prrr_planner.nodes.{name}").main
-        return main()
-    except KeyboardInterrupt:
-        # ros2 launch and the terminal both send one: the second must not interrupt the exit.
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        return 0
+        code = importlib.import_module(f"prrr_planner.nodes.{name}").main()
+    except BaseException:
+        if not _stopped:
+            raise
+        code = 0              # the interrupt, or what it broke (an extension's init turns it into ImportError)
+    if _stopped:
+        _exit_now(code)
+    return code
+
+
+def _exit_now(code: int) -> None:
+    """Exit with ``code`` after the atexit handlers, bypassing the interpreter's own exit.
+
+    A KeyboardInterrupt raised inside ``exec`` of a string (namedtuple, dataclasses and numba build code
+    that way while the modules import) marks the process as ended by Ctrl-C even when it is caught, and
+    CPython's exit then kills it with SIGINT: exit -2, no traceback, reported by ros2 launch as died.
+    """
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (AttributeError, OSError, ValueError):
+            pass
+    os._exit(code)
 
 
 def planner_node() -> int:
@@ -38,7 +74,9 @@ def controller_node() -> int:
 
 
 if __name__ == "__main__":
+    from prrr_planner.nodes import start  # the module spin.py uses (its flag), not this __main__ copy
+
     if len(sys.argv) < 2 or sys.argv[1] not in NODES:
         print(f"usage: python -m prrr_planner.nodes.start {{{','.join(NODES)}}} [--ros-args ...]", file=sys.stderr)
         raise SystemExit(2)
-    raise SystemExit(run_node(sys.argv.pop(1)))
+    raise SystemExit(start.run_node(sys.argv.pop(1)))
