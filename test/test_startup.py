@@ -5,6 +5,7 @@ Each refusal is one line and exit code 2, never a traceback (nodes/spin.py).
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import subprocess
 import sys
@@ -116,6 +117,27 @@ def _stop(proc: subprocess.Popen) -> int:
         return proc.wait(10)
 
 
+@contextlib.contextmanager
+def _started(module: str, args: list[str], domain_id: int, log_path, **env):
+    """The node started (:func:`_start`) with its output in ``log_path``; stopped on leaving if still running."""
+    with log_path.open("w") as log:
+        proc = _start(module, args, domain_id, log, **env)
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            _stop(proc)
+
+
+def _interrupt(proc: subprocess.Popen, sig: int, again_after: float | None, timeout: float) -> int:
+    """Send ``sig``, again ``again_after`` s later (as ros2 launch and the terminal both do), then the exit code."""
+    proc.send_signal(sig)
+    if again_after is not None:
+        time.sleep(again_after)
+        proc.send_signal(sig)
+    return proc.wait(timeout)
+
+
 def test_an_unknown_key_is_reported_once_with_the_nearest_name(tmp_path, domain_id):
     params = tmp_path / "params.yaml"
     params.write_text("/**/prrr_controller:\n  ros__parameters:\n    update_ratee: 50\n    max_waypoints: 500\n")
@@ -140,17 +162,9 @@ def test_a_second_ctrl_c_while_stopping_ends_cleanly(module, tmp_path, domain_id
     """Ctrl-C under ros2 launch reaches a node twice (terminal and launch): exit 0, no traceback, every time."""
     for delay in (0.002, 0.005, 0.02):         # the second one lands in the stop (killed by it: -2, traceback)
         log_path = tmp_path / f"{module}{delay}.log"
-        with log_path.open("w") as log:
-            proc = _start(module, ["-r", "__ns:=/sigint"], domain_id, log)
-        try:
+        with _started(module, ["-r", "__ns:=/sigint"], domain_id, log_path) as proc:
             _wait_for(log_path, ["ready"], proc, timeout=240.0)
-            proc.send_signal(signal.SIGINT)
-            time.sleep(delay)
-            proc.send_signal(signal.SIGINT)
-            code = proc.wait(20)
-        finally:
-            if proc.poll() is None:
-                _stop(proc)
+            code = _interrupt(proc, signal.SIGINT, delay, timeout=20)
         text = log_path.read_text()
         assert code == 0 and "Traceback" not in text, (delay, code, text)
 
@@ -164,18 +178,10 @@ def test_a_ctrl_c_while_the_modules_import_ends_cleanly(module, tmp_path, domain
     """
     for after in (0.3, 0.8, 1.3):
         log_path = tmp_path / f"{module}{after}.log"
-        with log_path.open("w") as log:
-            proc = _start(module, ["-r", "__ns:=/importing"], domain_id, log)
-        try:
+        with _started(module, ["-r", "__ns:=/importing"], domain_id, log_path) as proc:
             time.sleep(after)
             assert proc.poll() is None, log_path.read_text()
-            proc.send_signal(signal.SIGINT)
-            time.sleep(0.005)
-            proc.send_signal(signal.SIGINT)
-            code = proc.wait(30)
-        finally:
-            if proc.poll() is None:
-                _stop(proc)
+            code = _interrupt(proc, signal.SIGINT, 0.005, timeout=30)
         text = log_path.read_text()
         assert code == 0 and "Traceback" not in text, (after, code, text)
 
@@ -201,22 +207,14 @@ def test_a_stop_while_starting_ends_cleanly(sig, twice, tmp_path, domain_id):
     for after in (0.0, 1.0):
         cache = tmp_path / f"numba{after}"
         log_path = tmp_path / f"planner{after}.log"
-        with log_path.open("w") as log:
-            proc = _start("planner_node", ["-r", "__ns:=/interrupted"], domain_id, log, NUMBA_CACHE_DIR=str(cache))
-        try:
+        with _started("planner_node", ["-r", "__ns:=/interrupted"], domain_id, log_path,
+                      NUMBA_CACHE_DIR=str(cache)) as proc:
             deadline = time.monotonic() + 120.0
             while not any(cache.rglob("*.nbi")) and time.monotonic() < deadline and proc.poll() is None:
                 time.sleep(0.05)
             time.sleep(after)
             assert proc.poll() is None and "ready" not in log_path.read_text(), log_path.read_text()
-            proc.send_signal(sig)
-            if twice:
-                time.sleep(0.03)
-                proc.send_signal(sig)
-            code = proc.wait(30)
-        finally:
-            if proc.poll() is None:
-                _stop(proc)
+            code = _interrupt(proc, sig, 0.03 if twice else None, timeout=30)
         text = log_path.read_text()
         assert code == 0 and "Traceback" not in text and "FATAL" not in text and "Exception" not in text, \
             (after, code, text)
