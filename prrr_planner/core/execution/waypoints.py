@@ -13,7 +13,6 @@ from ..kinematics.angles import wrap_angle
 from ..kinematics.geometry import kernel_geometry
 from ..kinematics.robot import Robot
 from . import waypoints_compiled as wc
-from .waypoints_compiled import START_TOLERANCE
 
 
 def waypoint_positions(robot: Robot, poses: np.ndarray, lams: np.ndarray, rest_joints: np.ndarray,
@@ -45,7 +44,7 @@ def waypoint_positions(robot: Robot, poses: np.ndarray, lams: np.ndarray, rest_j
         return None, _unreachable(poses, int(np.argmax(~ok)))
     positions = np.hstack([lams, _unwrap_from(theta, rest_joints[3:])])
     off = np.abs(positions[0] - rest_joints).max()
-    if off > START_TOLERANCE:
+    if off > wc.START_TOLERANCE:
         return None, _off_start(off)
     positions[0] = rest_joints
     problem = _outside_limits(robot, positions)
