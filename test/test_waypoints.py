@@ -1,7 +1,7 @@
 """The waypoints' joints (execution/waypoints.py): the compiled twin against the numpy reference, bitwise.
 
 Every outcome of the kernel: positions, an unreachable waypoint, a start that does not match, a joint
-outside its limits, and θ that needs unwrapping (the kernel hands it to numpy).
+outside its limits, and θ that needs unwrapping (np.unwrap's steps, in the kernel).
 """
 
 from __future__ import annotations
@@ -11,7 +11,8 @@ import pytest
 from conftest import ROBOT_YAML, random_feasible
 
 from prrr_planner.core import jit
-from prrr_planner.core.execution.waypoints import waypoint_positions
+from prrr_planner.core.execution import waypoints_compiled
+from prrr_planner.core.execution.waypoints import _unwrap_from, waypoint_positions
 from prrr_planner.core.kinematics.robot import Robot
 
 pytestmark = pytest.mark.skipif(not jit.available(), reason="numba not installed")
@@ -51,7 +52,22 @@ def test_an_unreachable_waypoint_and_a_start_elsewhere_read_the_same(robot):
     assert a is None and b is None and why_a == why_b and "off by 0.001" in why_a
 
 
-def test_theta_that_needs_unwrapping_goes_to_numpy(robot):
+def test_the_unwrap_is_numpys_bit_for_bit():
+    """θ rows with steps across ±π, of exactly ±π (np.unwrap's ambiguous boundary) and of whole turns."""
+    rng = np.random.default_rng(9)
+    pi = np.pi
+    for n in (1, 2, 5, 60):
+        for _ in range(200):
+            steps = rng.choice([0.0, pi, -pi, 2 * pi, -2 * pi, 3 * pi, 1e-12, -1e-12], size=(n, 3))
+            theta = np.cumsum(rng.normal(0.0, 0.8, (n, 3)) * rng.integers(0, 2, (n, 3)) + steps, axis=0)
+            theta[rng.random((n, 3)) < 0.1] = pi                 # also rows exactly at the boundary
+            start = rng.uniform(-8.0, 8.0, 3) * rng.integers(0, 2, 3)
+            out = np.empty((n, 3))
+            waypoints_compiled.unwrap_into(theta, start, out)
+            assert out.tobytes() == _unwrap_from(theta, start).tobytes(), (theta, start)
+
+
+def test_theta_that_needs_unwrapping_reads_the_same(robot):
     """A start a whole turn away: θ continues from it (np.unwrap), past the revolute limit of ±2π here."""
     poses, lams, start = line(robot, np.random.default_rng(7))
     turned = start + np.r_[0.0, 0.0, 0.0, 0.0, 2 * np.pi, 0.0]

@@ -21,8 +21,7 @@ def waypoint_positions(robot: Robot, poses: np.ndarray, lams: np.ndarray, rest_j
 
     ``poses`` (N, 3) x, y [m], φ [rad] and ``lams`` (N, 3) m of the waypoints; the first row of the
     result is ``rest_joints`` (6,) itself (the robot's own state, exactly). Compiled: one call of
-    :func:`.waypoints_compiled.waypoint_positions` (bitwise the numpy steps below, which it leaves to
-    numpy where θ needs unwrapping).
+    :func:`.waypoints_compiled.waypoint_positions` (bitwise the numpy steps below).
     """
     if jit.use_compiled(compiled):
         c = np.ascontiguousarray
@@ -36,9 +35,7 @@ def waypoint_positions(robot: Robot, poses: np.ndarray, lams: np.ndarray, rest_j
             return None, _unreachable(poses, i)
         if code == wc.OFF_START:
             return None, _off_start(off)
-        if code == wc.OUTSIDE:
-            return None, _outside_limits(robot, positions)
-        # wc.UNWRAP: θ steps by π or more; numpy's unwrap below
+        return None, _outside_limits(robot, positions)         # wc.OUTSIDE
     theta, ok = _waypoint_joints(robot, poses, lams, compiled)
     if not ok.all():
         return None, _unreachable(poses, int(np.argmax(~ok)))

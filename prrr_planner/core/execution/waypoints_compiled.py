@@ -3,9 +3,8 @@
 The numpy form (``trajectory._waypoint_positions`` with ``compiled=False``) runs the batch IK, makes θ
 continuous from the start joints (``trajectory._unwrap_from``), checks the first waypoint against the
 start and every joint against its limits, each as a few numpy calls; here they are one loop over the
-rows with the same floating-point steps, so the positions are bitwise the same (the golden corpus
-holds both forms). Where θ steps by π or more (``np.unwrap`` would correct it), the kernel stops and
-the caller takes the numpy form.
+rows with the same floating-point steps, ``np.unwrap``'s included, so the positions are bitwise the
+same (the golden corpus holds both forms).
 """
 
 from __future__ import annotations
@@ -17,8 +16,48 @@ import numpy as np
 from ..jit import jit
 from ..kinematics.compiled import inverse_kinematics_rows, wrap_angle
 
-OK, UNREACHABLE, UNWRAP, OFF_START, OUTSIDE = 0, 1, 2, 3, 4
+OK, UNREACHABLE, OFF_START, OUTSIDE = 0, 1, 2, 3
 START_TOLERANCE = 1e-6        # m and rad: the first waypoint against the start joints
+
+
+@jit(nogil=True, inline=True)
+def _unwrap_step(dd, correction, first):
+    """The running sum of np.unwrap's phase corrections (period 2π) after a step ``dd`` [rad], bitwise.
+
+    numpy: ``ddmod = mod(dd + π, 2π) - π`` (``mod`` with the divisor's sign), ``π`` where that is ``-π``
+    and ``dd > 0``; the correction ``ddmod - dd``, zero where ``|dd| < π``, summed in order (cumsum).
+    """
+    if abs(dd) < math.pi:
+        step = 0.0
+    else:
+        period = 2.0 * math.pi
+        mod = np.fmod(dd - (-math.pi), period)
+        if mod != 0.0:
+            if (mod < 0.0) != (period < 0.0):
+                mod += period
+        else:
+            mod = math.copysign(0.0, period)
+        ddmod = mod + (-math.pi)
+        if ddmod == -math.pi and dd > 0.0:
+            ddmod = math.pi
+        step = ddmod - dd
+    return step if first else correction + step
+
+
+@jit(nogil=True)
+def unwrap_into(theta, start, out):
+    """``out`` (T, 3) = θ (T, 3) made continuous along the rows from ``start`` (3,), as ``waypoints._unwrap_from``.
+
+    Its first row is the one closest to ``start`` (a whole number of turns away from θ's), the rest follow
+    as np.unwrap would continue them, bitwise.
+    """
+    for j in range(theta.shape[1]):
+        prev = start[j] + wrap_angle(theta[0, j] - start[j])
+        correction = 0.0
+        for k in range(theta.shape[0]):
+            correction = _unwrap_step(theta[k, j] - prev, correction, k == 0)
+            prev = theta[k, j]
+            out[k, j] = theta[k, j] + correction
 
 
 @jit(nogil=True)
@@ -27,8 +66,8 @@ def waypoint_positions(poses, lams, geo, start, lower, upper):
 
     ``poses`` (N, 3) x, y [m], φ [rad]; ``lams`` (N, 3) m; ``start`` (6,) the joints the motion begins
     from (positions[0] becomes exactly these); ``lower``, ``upper`` (6,) the joint limits. ``code``:
-    OK, UNREACHABLE (``waypoint`` is the first), UNWRAP (take numpy's unwrap), OFF_START (the first
-    waypoint is ``off`` from ``start``), OUTSIDE (``waypoint`` holds the first joint outside its limits).
+    OK, UNREACHABLE (``waypoint`` is the first), OFF_START (the first waypoint is ``off`` from ``start``),
+    OUTSIDE (``waypoint`` holds the first joint outside its limits).
     """
     n = poses.shape[0]
     out = np.empty((n, 6))
@@ -36,17 +75,10 @@ def waypoint_positions(poses, lams, geo, start, lower, upper):
     for k in range(n):
         if not ok[k]:
             return out, UNREACHABLE, k, 0.0
-    for j in range(3):                            # every step of [start made near θ_0, θ_0, θ_1, ...] below π
-        first = start[3 + j] + wrap_angle(theta[0, j] - start[3 + j])
-        if not abs(theta[0, j] - first) < math.pi:
-            return out, UNWRAP, 0, 0.0
-        for k in range(1, n):
-            if not abs(theta[k, j] - theta[k - 1, j]) < math.pi:
-                return out, UNWRAP, 0, 0.0
     for k in range(n):
         for j in range(3):
             out[k, j] = lams[k, j]
-            out[k, 3 + j] = theta[k, j] + 0.0
+    unwrap_into(theta, start[3:], out[:, 3:])
     off = abs(out[0, 0] - start[0])
     for j in range(1, 6):
         d = abs(out[0, j] - start[j])
