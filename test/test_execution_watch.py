@@ -77,6 +77,29 @@ def test_a_foreign_state_decoded_by_two_threads_at_once_is_counted_once():
     assert inbox.foreign == 1 and inbox.newest() is None
 
 
+def test_refresh_takes_what_waits_and_decodes_the_newest_ahead_of_a_plan():
+    waiting = [(state_bytes(T0 - (40 - k) * MS, HOME + k * 1e-4), T0 - (40 - k) * MS + MS) for k in range(40)]
+    taken = []
+
+    def take():
+        if not waiting:
+            return None
+        taken.append(waiting[0])
+        return waiting.pop(0)
+
+    inbox = JointStateInbox(NAMES, FakeClock(T0), take)
+    decoded = []
+    decode = inbox._reading
+    inbox._reading = lambda data: decoded.append(data) or decode(data)
+    inbox.refresh(newest=8)
+    assert not waiting and len(taken) == 40                 # the subscription is drained
+    assert decoded == [data for data, _ in taken[-8:][::-1]]  # only the newest 8, newest first
+    readings = inbox.readings(1.0, window=0.0075)           # what a plan then asks for: already decoded
+    assert [r.stamp_ns for r in readings] == [T0 - (40 - k) * MS for k in range(32, 40)]
+    assert len(decoded) == 8
+    np.testing.assert_array_equal(readings[-1].positions, HOME + 39 * 1e-4)
+
+
 def test_the_clock_offset_is_the_smallest_gap_of_stamp_and_arrival():
     clock = FakeClock(T0)
     inbox = JointStateInbox(NAMES, clock)

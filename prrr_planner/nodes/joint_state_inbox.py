@@ -3,7 +3,8 @@
 A controller publishes joint states at 100 Hz or more; the planner needs them only when a path comes
 (where is the robot, is it at rest) and while it confirms a take-over. So no callback runs for them:
 the messages wait in the subscription's history (KEEP_LAST, deep enough for the rest window) and
-:class:`JointStateInbox` takes them, as CDR bytes with their arrival time, when it is asked; it decodes
+:class:`JointStateInbox` takes them, as CDR bytes with their arrival time, when it is asked (and, a
+few at a time, every ``IDLE_REFRESH_S`` while the planner waits for a path); it decodes
 only the ones it needs, each once, at the offsets of the robot's earlier ones
 (:class:`~prrr_planner.nodes.cdr.joint_state.JointStateDecoder`). It also estimates the clock offset:
 the smallest gap between a joint state's stamp (the controller's clock) and its arrival (the planner's
@@ -30,6 +31,7 @@ KEPT = 128                    # joint states kept (1.28 s at 100 Hz; the subscri
 OFFSET_SAMPLES = 32           # the clock offset is estimated over this many of the newest
 POLL_S = 0.002                # while waiting for a joint state, look this often
 KNOWN_NAMES = 16              # joint name lists whose order is remembered
+IDLE_REFRESH_S = 0.1          # how often a waiting planner takes and decodes the joint states ahead (refresh)
 
 
 @dataclass
@@ -81,6 +83,16 @@ class JointStateInbox:
         with self.cond:                           # reentrant: put() takes it again
             while (taken := self._take()) is not None:
                 self.put(*taken)
+
+    def refresh(self, newest: int = OFFSET_SAMPLES) -> None:
+        """Take what waits in the subscription and decode the ``newest`` entries (each once): the work a
+        plan would otherwise begin with, done ahead while the planner waits (it calls this every
+        ``IDLE_REFRESH_S``), so a path finds a few messages waiting, not a history's depth of them."""
+        self._pull()
+        with self.cond:
+            entries = list(itertools.islice(reversed(self._entries), newest))
+        for entry in entries:
+            self._decode(entry)
 
     def _wait(self, predicate, timeout: float) -> None:
         """Until ``predicate()`` (after taking what waits) or ``timeout`` s: poll the subscription, or wait on put."""

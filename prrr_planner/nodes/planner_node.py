@@ -58,7 +58,7 @@ from prrr_planner.nodes.common import (
     warm_up_kernels,
 )
 from prrr_planner.nodes.conversions import MessageError, poses_from_path_arrays
-from prrr_planner.nodes.joint_state_inbox import clock_problem
+from prrr_planner.nodes.joint_state_inbox import IDLE_REFRESH_S, clock_problem
 from prrr_planner.nodes.markers import plan_markers
 from prrr_planner.nodes.path_outcome import PathJob, job_values, ok_figures, peak_shares, plan_figures
 from prrr_planner.nodes.planner_settings import (
@@ -180,10 +180,9 @@ class PlannerNode(Node):
         while True:
             with self._cond:
                 while not self._pending and self._running:
-                    if not self.link.watch.active:
-                        self._cond.wait()
-                    elif not self._cond.wait(timeout=WATCH_PERIOD_S):
-                        break                     # no path: look at the execution being watched
+                    period = WATCH_PERIOD_S if self.link.watch.active else IDLE_REFRESH_S
+                    if not self._cond.wait(timeout=period):
+                        break                     # no path: look at the execution watched, take the joint states
                 if not self._running:
                     return
                 batch, self._pending = self._pending, []
@@ -191,7 +190,9 @@ class PlannerNode(Node):
                 self._busy = bool(batch)
             try:
                 if not batch:
-                    self.link.watch.look()
+                    self.link.inbox.refresh()     # so that the next path finds a few waiting, not 128
+                    if self.link.watch.active:
+                        self.link.watch.look()
                     continue
                 if len(batch) > 1:
                     self._supersede(batch[:-1], batch[-1].seq)

@@ -8,7 +8,7 @@ round trip; rounds alternate between the planner and the floor. The planner's ow
 plan, motion, publish, controller's answer) is read from /diagnostics after the timed trips, never
 during them. The idle cost of a robot at rest is measured by ``tools/bench_idle``.
 
-    python -m prrr_planner.tools.bench_latency --rounds 4 --trips 50 --redundancy 3 --points 221
+    python -m prrr_planner.tools.bench_latency --rounds 4 --trips 30 --redundancy 3 --points 221
 """
 
 from __future__ import annotations
@@ -324,6 +324,7 @@ def bench(args) -> int:
                     raise RuntimeError("the echo node's topics did not match")
                 warm(client, FLOOR, paths[:args.warmup], 30.0)
             gc.freeze()
+            time.sleep(args.gap)               # the last warm-up path is confirmed first, as between timed trips
             res = run_rounds(client, paths[args.warmup:], args, args.floor)
             time.sleep(0.5)                    # the last outcome follows the last trajectory
             outcomes = list(client.outcomes().values())
@@ -350,7 +351,9 @@ def main(argv=None) -> int:
     ap.add_argument("--points", type=int, default=221, help="poses per circle (default 221)")
     ap.add_argument("--radius", type=float, default=0.175, help="circle radius, m (0.175, as in Table II)")
     ap.add_argument("--no-floor", dest="floor", action="store_false", help="planner only, no echo node")
-    ap.add_argument("--gap", type=float, default=0.1, help="pause after each trajectory arrived, s (default 0.1)")
+    ap.add_argument("--gap", type=float, default=0.3,
+                    help="pause after each trajectory arrived, s (default 0.3: the planner confirms each path "
+                         "from the joint states for about 0.2 s, a path sent sooner waits for that)")
     ap.add_argument("--timeout", type=float, default=2.0, help="a trip without answer this long is lost, s")
     ap.add_argument("--warmup", type=int, default=3, help="untimed paths before the rounds (default 3)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the circles' centres")
