@@ -85,9 +85,11 @@ class JointStateInbox:
                 self.put(*taken)
 
     def refresh(self, newest: int = OFFSET_SAMPLES) -> None:
-        """Take what waits in the subscription and decode the ``newest`` entries (each once): the work a
-        plan would otherwise begin with, done ahead while the planner waits (it calls this every
-        ``IDLE_REFRESH_S``), so a path finds a few messages waiting, not a history's depth of them."""
+        """Take what waits in the subscription and decode the ``newest`` entries (each once).
+
+        The work a plan would otherwise begin with, done ahead while the planner waits (it calls this every
+        ``IDLE_REFRESH_S``): a path then finds a few messages waiting, not a history's depth of them.
+        """
         self._pull()
         with self.cond:
             entries = list(itertools.islice(reversed(self._entries), newest))
