@@ -355,3 +355,28 @@ def test_signed_numpy_planner_equals_the_compiled_one(planner):
     assert ref.success and fast.success
     np.testing.assert_array_equal(fast.q_r, ref.q_r)
     assert (fast.evaluations, fast.iterations) == (ref.evaluations, ref.iterations)
+
+
+def test_the_plan_s_safety_check_compiled_is_the_numpy_one_bit_for_bit():
+    """Criterion, θ and reachability at every trajectory point: both sides, settings all over the strokes."""
+    from prrr_planner.core import jit
+    if not jit.available():
+        pytest.skip("numba not installed")
+    fast = RedundancyPlanner.from_files(ROBOT_YAML, MAP3, compiled=True)
+    ref = RedundancyPlanner.from_files(ROBOT_YAML, MAP3, compiled=False)
+    rng = np.random.default_rng(12)
+    box = fast.robot.stroke_bounds()
+    seen = set()
+    paths = random_paths(fast, rng, 12)
+    far = paths[0].copy()
+    far[-5:, :2] += [1.5, 1.0]                                # beyond the chains' reach
+    for X in paths + [far]:
+        for side in (0.0, 1.0, -1.0):
+            q = rng.uniform(box[:, 0], box[:, 1])
+            lam = fast.robot.lambdas_from_q(q)
+            a, b = fast._check_points(X, q, lam, side), ref._check_points(X, q, lam, side)
+            for x, y in zip(a, b):
+                assert x.tobytes() == y.tobytes()
+            seen.update({"unreachable" if not a[2].all() else "reachable",
+                         "wrong side or infeasible" if (a[0] < 0).any() else "safe"})
+    assert seen == {"unreachable", "reachable", "wrong side or infeasible", "safe"}

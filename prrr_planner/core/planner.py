@@ -17,12 +17,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import jit
+from .kinematics.compiled import inverse_kinematics_rows
+from .kinematics.geometry import check_side, kernel_geometry
 from .kinematics.robot import Robot
 from .maps.map_file import check_map, load_map
 from .maps.path_cover import PathCoverer, resample_path
 from .maps.radius_map import RadiusMap
 from .optimize import spso_compiled
 from .optimize.fitness import PathObjective
+from .optimize.fitness_compiled import criterion_matrix, point_arrays
 from .optimize.spso import spso
 from .optimize.variants import VARIANTS
 
@@ -317,6 +320,25 @@ class RedundancyPlanner:
         objective = PathObjective(self.robot, points, early=early, block_growth=s.block_growth, side=side)
         return spso(objective, self.search_box(), bounded=objective.bounded, **stops)
 
+    def _check_points(self, X: np.ndarray, q: np.ndarray, lam: np.ndarray,
+                      side: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(criterion (M,), θ (M, 3) rad, reachable (M,)) of q_r at the trajectory points X (M, 3).
+
+        The criterion as the optimizer reads it (:meth:`Robot.objective_from_state` with ``side``), θ by IK.
+        Compiled: the optimizer's own criterion kernel and the IK kernel, bitwise the numpy forms (one chain
+        state for both), in two calls instead of some forty numpy ones.
+        """
+        if self.compiled:
+            geo, free = kernel_geometry(self.robot), np.asarray(self.robot.free_actuators, dtype=np.int64)
+            values = criterion_matrix(np.ascontiguousarray(q, dtype=np.float64).reshape(1, -1), free, geo,
+                                      check_side(side), *point_arrays(self.robot, X))[0]
+            X = np.ascontiguousarray(X, dtype=np.float64)
+            theta, feasible = inverse_kinematics_rows(X, np.ascontiguousarray(np.broadcast_to(lam, X.shape)), geo)
+            return values, theta, feasible
+        state = self.robot.state(X, lam)
+        theta, feasible = self.robot.ik_from_state(state)
+        return self.robot.objective_from_state(state, side), theta, feasible
+
     def plan(self, poses, start=None) -> Plan:
         """Plan q_r for a path of poses (N, 3) = (x [m], y [m], φ [rad]); never raises on bad input.
 
@@ -352,10 +374,9 @@ class RedundancyPlanner:
         q = result.x
         lam = self.robot.lambdas_from_q(q)
         reduced = -result.value
-        # The safety check on every trajectory point, whatever the variant (one chain state for both).
-        state = self.robot.state(X, lam)
-        full = float(self.robot.objective_from_state(state, side).min())
-        theta, feasible = self.robot.ik_from_state(state)
+        # The safety check on every trajectory point, whatever the variant.
+        values, theta, feasible = self._check_points(X, q, lam, side)
+        full = float(values.min())
         common = {"q_r": q, "lambdas": lam, "objective": full, "reduced_objective": reduced,
                   "evaluations": result.evaluations, "iterations": result.iterations,
                   "optimization_points": points, "trajectory_points": X, "theta": theta}
@@ -365,7 +386,7 @@ class RedundancyPlanner:
                                 f"resampled path at ({X[i, 0]:.3f}, {X[i, 1]:.3f}) m is unreachable "
                                 f"(best setting q_r = {np.round(q, 4).tolist()} m)", start, X, **common)
         if full < 0.0:
-            i = int(np.argmin(self.robot.objective_from_state(state, side)))
+            i = int(np.argmin(values))
             return self._refuse(f"no actuator setting found that keeps the path on the robot's side of the "
                                 f"type-two singularities (det A of the robot's sign): pose {i} of the resampled "
                                 f"path at ({X[i, 0]:.3f}, {X[i, 1]:.3f}) m is across one (best setting q_r = "

@@ -49,7 +49,7 @@ def _lambdas(q, free):
 
 
 @jit
-def _criterion_matrix(Q, free, geo, side, px, py, rpx, rpy):
+def criterion_matrix(Q, free, geo, side, px, py, rpx, rpy):
     """The penalised criterion for settings Q (S, r) at every point: (S, K)."""
     n, K = Q.shape[0], px.shape[1]
     out = np.empty((n, K))
@@ -161,7 +161,7 @@ class CompiledObjective:
     def criterion(self, q) -> np.ndarray:
         """Penalised criterion f at every point for settings q (S, r): shape (S, K)."""
         Q = np.ascontiguousarray(np.atleast_2d(np.asarray(q, dtype=np.float64)))
-        return _criterion_matrix(Q, self._free, self._geo, self._side, *self._points)
+        return criterion_matrix(Q, self._free, self._geo, self._side, *self._points)
 
     def __call__(self, q, bound=None):
         Q = np.ascontiguousarray(np.atleast_2d(np.asarray(q, dtype=np.float64)))
