@@ -380,3 +380,24 @@ def test_the_plan_s_safety_check_compiled_is_the_numpy_one_bit_for_bit():
             seen.update({"unreachable" if not a[2].all() else "reachable",
                          "wrong side or infeasible" if (a[0] < 0).any() else "safe"})
     assert seen == {"unreachable", "reachable", "wrong side or infeasible", "safe"}
+
+
+def test_the_start_side_compiled_is_the_numpy_one():
+    """Robot.singularity_side against its kernel (the plan's start side): both signs and no side at all."""
+    from prrr_planner.core import jit
+    from prrr_planner.core.motion import RobotState
+    if not jit.available():
+        pytest.skip("numba not installed")
+    fast = RedundancyPlanner.from_files(ROBOT_YAML, MAP3, compiled=True)
+    ref = RedundancyPlanner.from_files(ROBOT_YAML, MAP3, compiled=False)
+    rng = np.random.default_rng(13)
+    box = fast.robot.stroke_bounds()
+    seen = set()
+    for _ in range(600):
+        pose = np.r_[rng.uniform(-0.2, 1.4), rng.uniform(-0.2, 1.2), rng.uniform(-np.pi, np.pi)]
+        lam = fast.robot.lambdas_from_q(rng.uniform(box[:, 0], box[:, 1]))
+        start = RobotState(pose, np.r_[lam, 0.0, 0.0, 0.0])
+        side = fast.start_side(start)
+        assert side == ref.start_side(start)
+        seen.add(side)
+    assert seen == {1.0, -1.0, 0.0}

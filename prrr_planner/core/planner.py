@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import jit
-from .kinematics.compiled import inverse_kinematics_rows
+from .kinematics.compiled import inverse_kinematics_rows, singularity_side
 from .kinematics.geometry import check_side, kernel_geometry
 from .kinematics.robot import Robot
 from .maps.map_file import check_map, load_map
@@ -279,7 +279,12 @@ class RedundancyPlanner:
         0.0 if that state is unreachable or singular (the robot is on no side).
         """
         pose = np.asarray(state.pose, dtype=np.float64).reshape(1, 3)
-        return float(self.robot.singularity_side(pose, np.asarray(state.joints, dtype=np.float64)[:3])[0])
+        lam = np.asarray(state.joints, dtype=np.float64)[:3]
+        if self.compiled:
+            x, y, phi = (float(v) for v in pose[0])
+            return float(singularity_side(x, y, phi, (float(lam[0]), float(lam[1]), float(lam[2])),
+                                          kernel_geometry(self.robot)))
+        return float(self.robot.singularity_side(pose, lam)[0])
 
     def search_box(self) -> np.ndarray:
         """(r, 2) the box of q_r the optimizer searches: the free actuators' strokes, ``stroke_margin`` inside, m."""

@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from ..jit import jit as compiled_function
-from ..kinematics.compiled import objective, platform_joint
+from ..kinematics.compiled import objective, platform_joint, singularity_side
 from ..kinematics.geometry import warm_up_geometry
 
 
@@ -48,11 +48,7 @@ def ends_kernel(a, b, geo, floor):
 
     The side is ±1 where the criterion at a is > 0 on that side of det A, else 0.
     """
-    side = 0.0
-    for sign in (1.0, -1.0):
-        if _criterion(a[0], a[1], a[2], (a[3], a[4], a[5]), geo, sign) > 0.0:
-            side = sign
-            break
+    side = singularity_side(a[0], a[1], a[2], (a[3], a[4], a[5]), geo)
     fa = _criterion(a[0], a[1], a[2], (a[3], a[4], a[5]), geo, side)
     fb = _criterion(b[0], b[1], b[2], (b[3], b[4], b[5]), geo, side)
     return side, fa >= floor and fa > 0.0, fb >= floor and fb > 0.0

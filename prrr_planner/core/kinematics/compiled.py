@@ -183,6 +183,21 @@ def objective(lam, pt, geo, side):
     return -fmax(v, geo.min_penalty)
 
 
+@jit
+def singularity_side(x, y, phi, lam, geo):
+    """:meth:`Robot.singularity_side` of one configuration (x, y [m], φ [rad], λ 3-tuple [m]).
+
+    +1.0 or -1.0, the sign of det A where the configuration is feasible with a criterion > 0; else 0.0.
+    """
+    ch = geo.chains
+    c, s = math.cos(phi), math.sin(phi)
+    pt = (platform_joint(ch[0], x, y, c, s), platform_joint(ch[1], x, y, c, s), platform_joint(ch[2], x, y, c, s))
+    for sign in (1.0, -1.0):
+        if objective(lam, pt, geo, sign) > 0.0:      # f on that side, negative on the other or infeasible
+            return sign
+    return 0.0
+
+
 # -- forward kinematics ------------------------------------------------------------------------------------
 @jit(inline=True)
 def elbows(q, geo):
