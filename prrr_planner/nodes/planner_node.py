@@ -287,9 +287,10 @@ class PlannerNode(Node):
         cfg = self.robot.config
         free = [cfg.prismatic_joints[i] for i in self.robot.free_actuators]
         # Encoded with numpy and published as CDR bytes: building rclpy message objects costs far more.
+        # The trajectory first: the controller waits for it, the actuators' setting is for the record.
+        self.link.send(handover.trajectory, handover.stamp_ns, settings)
         self.pub_actuators.publish(encode_joint_state(free, plan.q_r, None, settings.frame_id,
                                                       self.get_clock().now().to_msg()))
-        self.link.send(handover.trajectory, handover.stamp_ns, settings)
 
     def _report_execution(self, seq: int, execution: protocol.Execution, message: str, stamp_key: str) -> None:
         """One finding of what the robot did with path ``seq``'s trajectory, on ``<node>: execution``."""
