@@ -16,3 +16,5 @@ def test_the_parts_are_timed_inside_each_motion():
         assert b + c + lim <= t
     # Every motion starts from a moving robot: the stop along the running motion is built each time.
     assert len(times["stop along the running motion"]) == 3
+    plans = times["plan (from the robot's state)"]            # timed apart from its motion, one per motion
+    assert len(plans) == 3 and all(p > 0 for p in plans)

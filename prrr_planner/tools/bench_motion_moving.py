@@ -9,8 +9,9 @@ timing, motion check, joint-limit check), ``hand_over`` and ``tracker.send``. Th
 by wrapping the names ``motion_for_plan`` and ``build_trajectory`` call (so their sum is a little below the
 total). No ROS: the tracker and the hand-over are the core's.
 
-``--idle-ms`` sleeps that long right before each motion: after a pause the same work takes longer on these
-machines (caches and clocks of an idle core), which is what a node that waits between paths sees.
+``--idle-ms`` sleeps that long before each path, which is then planned (timed too) and its motion built at
+once, as in the node: after a pause the same work takes longer on these machines (what the core had in its
+caches is gone), which is what a node that waits between paths sees.
 
     OMP_NUM_THREADS=1 python -m prrr_planner.tools.bench_motion_moving --cases 40
     OMP_NUM_THREADS=1 python -m prrr_planner.tools.bench_motion_moving --cases 40 --idle-ms 300
@@ -71,9 +72,11 @@ def run(cases: int, idle_s: float, seed: int, warmup: int = 3) -> dict[str, list
     home = RobotState.at_rest(robot)
     tracker.follow([JointReading(now - k * 50 * MS, home.joints, None) for k in (3, 2, 1, 0)])
     for i, path in enumerate(circles):
+        time.sleep(idle_s)
+        t0 = time.perf_counter()
         plan = planner.plan(path, tracker.state_at(now))
+        planned = (time.perf_counter() - t0) * 1e3
         if plan.success:
-            time.sleep(idle_s)
             before = {label: len(times[label]) for _, _, label in PARTS}
             t0 = time.perf_counter()
             takeover = now + LEAD_NS
@@ -87,6 +90,7 @@ def run(cases: int, idle_s: float, seed: int, warmup: int = 3) -> dict[str, list
                 for k, n in before.items():
                     del times[k][n:]
             else:
+                times["plan (from the robot's state)"].append(planned)
                 times["motion (the node's mark)"].append(total)
         now += LEAD_NS + NEXT_NS
     return times
@@ -96,7 +100,7 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(prog="bench_motion_moving", description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--cases", type=int, default=40, help="circles (default 40)")
-    ap.add_argument("--idle-ms", type=float, default=0.0, help="sleep before each motion, ms (default 0)")
+    ap.add_argument("--idle-ms", type=float, default=0.0, help="sleep before each path, ms (default 0)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the centres and the optimizer")
     args = ap.parse_args(argv)
     times = run(args.cases, args.idle_ms / 1e3, args.seed)
