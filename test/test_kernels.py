@@ -21,6 +21,7 @@ import pytest
 from greedy_reference import greedy_cover_plain
 
 from prrr_planner.core import jit
+from prrr_planner.core.execution.state import RobotState
 from prrr_planner.core.maps import cover
 from prrr_planner.core.maps.cover import greedy_cover
 from prrr_planner.core.maps.map_file import load_map
@@ -292,11 +293,16 @@ def test_compiled_greedy_cover_equals_numpy_and_plain(rng):
 
 def test_warm_up_compiles_the_signatures_real_plans_use(planners):
     RedundancyPlanner.warm_up()
-    kernels = {"_spso_kernel": spso_compiled._spso_kernel, "greedy_kernel": cover.greedy_kernel}
+    kernels = {"_spso_kernel": spso_compiled._spso_kernel, "greedy_kernel": cover.greedy_kernel,
+               "criterion_matrix": spso_compiled.criterion_matrix,
+               "inverse_kinematics_rows": spso_compiled.inverse_kinematics_rows,
+               "singularity_side": spso_compiled.singularity_side}
     before = {k: len(f.signatures) for k, f in kernels.items()}
     assert all(n >= 1 for n in before.values())
+    start = RobotState.at_rest(planners[3].robot)
     for variant in VARIANTS:
-        assert planners[3].with_settings(variant=variant).plan(circle((0.6, 0.45), 0.1, 60)).success
+        for state in (None, start):              # with a start, the plan also takes the robot's side
+            assert planners[3].with_settings(variant=variant).plan(circle((0.6, 0.45), 0.1, 60), state).success
     after = {k: len(f.signatures) for k, f in kernels.items()}
     assert after == before                    # nothing compiled again after warm_up
 

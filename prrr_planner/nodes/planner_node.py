@@ -190,7 +190,7 @@ class PlannerNode(Node):
                 self._busy = bool(batch)
             try:
                 if not batch:
-                    self.link.inbox.refresh()     # so that the next path finds a few waiting, not 128
+                    self._take_joint_states_ahead()
                     if self.link.watch.active:
                         self.link.watch.look()
                     continue
@@ -207,6 +207,14 @@ class PlannerNode(Node):
             finally:
                 with self._cond:
                     self._busy = False
+
+    def _take_joint_states_ahead(self) -> None:
+        """The joint states waiting now, taken and decoded, so that the next path finds a few, not 128."""
+        try:
+            self.link.inbox.refresh()
+        except Exception as exc:                 # e.g. the subscription going at shutdown: a plan takes them itself
+            self.get_logger().warning(f"taking the joint states ahead: {type(exc).__name__}: {exc}",
+                                      throttle_duration_sec=10.0)
 
     def _supersede(self, older: list[PathJob], newest: int) -> None:
         """One outcome for each path replaced by a newer one before it was planned (one message)."""
@@ -289,8 +297,12 @@ class PlannerNode(Node):
         # Encoded with numpy and published as CDR bytes: building rclpy message objects costs far more.
         # The trajectory first: the controller waits for it, the actuators' setting is for the record.
         self.link.send(handover.trajectory, handover.stamp_ns, settings)
-        self.pub_actuators.publish(encode_joint_state(free, plan.q_r, None, settings.frame_id,
-                                                      self.get_clock().now().to_msg()))
+        try:
+            self.pub_actuators.publish(encode_joint_state(free, plan.q_r, None, settings.frame_id,
+                                                          self.get_clock().now().to_msg()))
+        except Exception as exc:                 # the trajectory is out: its path goes on to its confirmation
+            self.get_logger().warning(f"the redundant actuators' setting was not published: {type(exc).__name__}: "
+                                      f"{exc}", throttle_duration_sec=10.0)
 
     def _report_execution(self, seq: int, execution: protocol.Execution, message: str, stamp_key: str) -> None:
         """One finding of what the robot did with path ``seq``'s trajectory, on ``<node>: execution``."""

@@ -36,7 +36,7 @@ def waypoint_positions(robot: Robot, poses: np.ndarray, lams: np.ndarray, rest_j
         if code == wc.OFF_START:
             return None, _off_start(off)
         return None, _outside_limits(robot, positions)         # wc.OUTSIDE
-    theta, ok = _waypoint_joints(robot, poses, lams, compiled)
+    theta, ok = _waypoint_joints(robot, poses, lams)
     if not ok.all():
         return None, _unreachable(poses, int(np.argmax(~ok)))
     positions = np.hstack([lams, _unwrap_from(theta, rest_joints[3:])])
@@ -65,12 +65,8 @@ def _unwrap_from(theta: np.ndarray, start: np.ndarray) -> np.ndarray:
     return np.unwrap(p, axis=0)[1:]
 
 
-def _waypoint_joints(robot: Robot, poses: np.ndarray, lams: np.ndarray, compiled) -> tuple[np.ndarray, np.ndarray]:
-    """θ (N, 3) of the waypoints (NaN where unreachable) and whether each is reachable (N,), by IK."""
-    if jit.use_compiled(compiled):
-        from ..kinematics.compiled import inverse_kinematics_rows
-        c = np.ascontiguousarray
-        return inverse_kinematics_rows(c(poses, dtype=np.float64), c(lams, dtype=np.float64), kernel_geometry(robot))
+def _waypoint_joints(robot: Robot, poses: np.ndarray, lams: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """θ (N, 3) of the waypoints (NaN where unreachable) and whether each is reachable (N,), by IK (numpy)."""
     ik = robot.ik_from_state(robot.state(poses, lams))
     return ik.theta, ik.feasible
 

@@ -1,7 +1,7 @@
 """numba twin of the waypoints' joints in ``trajectory.build_trajectory``: IK, continuity, start, limits in one call.
 
-The numpy form (``trajectory._waypoint_positions`` with ``compiled=False``) runs the batch IK, makes θ
-continuous from the start joints (``trajectory._unwrap_from``), checks the first waypoint against the
+The numpy form (``waypoints.waypoint_positions`` with ``compiled=False``) runs the batch IK, makes θ
+continuous from the start joints (``waypoints._unwrap_from``), checks the first waypoint against the
 start and every joint against its limits, each as a few numpy calls; here they are one loop over the
 rows with the same floating-point steps, ``np.unwrap``'s included, so the positions are bitwise the
 same (the golden corpus holds both forms).
