@@ -90,11 +90,14 @@ class JointStateInbox:
         The work a plan would otherwise begin with, done ahead while the planner waits (it calls this every
         ``IDLE_REFRESH_S``): a path then finds a few messages waiting, not a history's depth of them.
         """
+        self._newest(newest)
+
+    def _newest(self, n: int) -> list[tuple[_Entry, JointReading | None]]:
+        """The ``n`` newest entries, newest first, each with its reading (decoded once), after taking what waits."""
         self._pull()
         with self.cond:
-            entries = list(itertools.islice(reversed(self._entries), newest))
-        for entry in entries:
-            self._decode(entry)
+            entries = list(itertools.islice(reversed(self._entries), n))
+        return [(e, self._decode(e)) for e in entries]
 
     def _wait(self, predicate, timeout: float) -> None:
         """Until ``predicate()`` (after taking what waits) or ``timeout`` s: poll the subscription, or wait on put."""
@@ -210,10 +213,7 @@ class JointStateInbox:
         Positive: the stamps are behind the planner's clock (offset plus the shortest delivery time);
         negative: the controller's clock is ahead by at least that much.
         """
-        self._pull()
-        with self.cond:
-            entries = list(itertools.islice(reversed(self._entries), OFFSET_SAMPLES))
-        gaps = [e.received_ns - r.stamp_ns for e in entries if (r := self._decode(e)) is not None]
+        gaps = [e.received_ns - r.stamp_ns for e, r in self._newest(OFFSET_SAMPLES) if r is not None]
         return min(gaps) if gaps else None
 
 
