@@ -21,7 +21,7 @@ START_TOLERANCE = 1e-6        # m and rad: the first waypoint against the start 
 
 
 @jit(nogil=True, inline=True)
-def _unwrap_step(dd, correction, first):
+def _unwrap_step(dd, correction):
     """The running sum of np.unwrap's phase corrections (period 2π) after a step ``dd`` [rad], bitwise.
 
     numpy: ``ddmod = mod(dd + π, 2π) - π`` (``mod`` with the divisor's sign), ``π`` where that is ``-π``
@@ -41,7 +41,7 @@ def _unwrap_step(dd, correction, first):
         if ddmod == -math.pi and dd > 0.0:
             ddmod = math.pi
         step = ddmod - dd
-    return step if first else correction + step
+    return correction + step     # from 0.0: a step is never -0.0 (|dd| >= π is not 0), so the first is itself
 
 
 @jit(nogil=True)
@@ -55,7 +55,7 @@ def unwrap_into(theta, start, out):
         prev = start[j] + wrap_angle(theta[0, j] - start[j])
         correction = 0.0
         for k in range(theta.shape[0]):
-            correction = _unwrap_step(theta[k, j] - prev, correction, k == 0)
+            correction = _unwrap_step(theta[k, j] - prev, correction)
             prev = theta[k, j]
             out[k, j] = theta[k, j] + correction
 
