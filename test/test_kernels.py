@@ -22,6 +22,7 @@ from greedy_reference import greedy_cover_plain
 
 from prrr_planner.core import jit
 from prrr_planner.core.execution.state import RobotState
+from prrr_planner.core.kinematics import compiled as kinematics_compiled
 from prrr_planner.core.maps import cover
 from prrr_planner.core.maps.cover import greedy_cover
 from prrr_planner.core.maps.map_file import load_map
@@ -294,9 +295,9 @@ def test_compiled_greedy_cover_equals_numpy_and_plain(rng):
 def test_warm_up_compiles_the_signatures_real_plans_use(planners):
     RedundancyPlanner.warm_up()
     kernels = {"_spso_kernel": spso_compiled._spso_kernel, "greedy_kernel": cover.greedy_kernel,
-               "criterion_matrix": spso_compiled.criterion_matrix,
-               "inverse_kinematics_rows": spso_compiled.inverse_kinematics_rows,
-               "singularity_side": spso_compiled.singularity_side}
+               "criterion_matrix": fitness_compiled.criterion_matrix,
+               "inverse_kinematics_rows": kinematics_compiled.inverse_kinematics_rows,
+               "singularity_side": kinematics_compiled.singularity_side}
     before = {k: len(f.signatures) for k, f in kernels.items()}
     assert all(n >= 1 for n in before.values())
     start = RobotState.at_rest(planners[3].robot)

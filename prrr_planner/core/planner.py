@@ -18,7 +18,7 @@ import numpy as np
 
 from . import jit
 from .kinematics.compiled import inverse_kinematics_rows, singularity_side
-from .kinematics.geometry import check_side, kernel_geometry
+from .kinematics.geometry import check_side, kernel_geometry, warm_up_geometry
 from .kinematics.robot import Robot
 from .maps.map_file import check_map, load_map
 from .maps.path_cover import PathCoverer, resample_path
@@ -203,6 +203,11 @@ class RedundancyPlanner:
         from .maps import cover, path_cover
         t0 = time.perf_counter()
         spso_compiled.warm_up()
+        # The plan's check of its trajectory points and its start side (_check_points, start_side).
+        geo, pts = warm_up_geometry(), tuple(np.full((3, 2), 0.5) for _ in range(4))
+        criterion_matrix(np.zeros((1, 1)), np.array([0], dtype=np.int64), geo, 0.0, *pts)
+        inverse_kinematics_rows(np.zeros((2, 3)), np.zeros((2, 3)), geo)
+        singularity_side(0.5, 0.5, 0.0, (0.0, 0.0, 0.0), geo)
         reconfiguration.warm_up()
         cover.warm_up()
         path_cover.warm_up()

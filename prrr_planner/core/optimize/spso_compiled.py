@@ -13,10 +13,9 @@ import time
 import numpy as np
 
 from ..jit import jit, objmode
-from ..kinematics.compiled import inverse_kinematics_rows, singularity_side
 from ..kinematics.geometry import check_side, kernel_geometry, warm_up_geometry
 from ..kinematics.robot import Robot
-from .fitness_compiled import _fitness_early, _fitness_full, criterion_matrix, point_arrays
+from .fitness_compiled import _fitness_early, _fitness_full, point_arrays
 from .spso import C, SPSOResult, W, check_arguments
 
 # Stop codes of _spso_kernel.
@@ -267,11 +266,6 @@ def warm_up() -> None:
     free = np.array([0], dtype=np.int64)
     rng = np.random.default_rng(0)
     lo, hi = np.array([-0.1]), np.array([0.1])
-    geo = warm_up_geometry()
     for early in (False, True):
         _spso_kernel(rng, lo, hi, 4, 40, True, -2.0, 1.0, time.perf_counter(), 2, 0.0, 0.5, early,
-                     np.array([W, C]), free, geo, 0.0, *pts)
-    # The plan's check of the trajectory points and its start side (RedundancyPlanner._check_points, start_side).
-    criterion_matrix(np.zeros((1, 1)), free, geo, 0.0, *pts)
-    inverse_kinematics_rows(np.zeros((2, 3)), np.zeros((2, 3)), geo)
-    singularity_side(0.5, 0.5, 0.0, (0.0, 0.0, 0.0), geo)
+                     np.array([W, C]), free, warm_up_geometry(), 0.0, *pts)
