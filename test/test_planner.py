@@ -357,13 +357,18 @@ def test_signed_numpy_planner_equals_the_compiled_one(planner):
     assert (fast.evaluations, fast.iterations) == (ref.evaluations, ref.iterations)
 
 
-def test_the_plan_s_safety_check_compiled_is_the_numpy_one_bit_for_bit():
-    """Criterion, θ and reachability at every trajectory point: both sides, settings all over the strokes."""
+def compiled_and_numpy(planner):
+    """(compiled planner, numpy planner) sharing robot and map; the test is skipped without numba."""
     from prrr_planner.core import jit
     if not jit.available():
-        pytest.skip("numba not installed")
-    fast = RedundancyPlanner.from_files(ROBOT_YAML, MAP3, compiled=True)
-    ref = RedundancyPlanner.from_files(ROBOT_YAML, MAP3, compiled=False)
+        pytest.skip("numba is not installed")
+    return planner.with_settings(compiled=True), planner.with_settings(compiled=False)
+
+
+def test_the_plan_s_safety_check_compiled_is_the_numpy_one_bit_for_bit(planner):
+    """Criterion, θ and reachability at every trajectory point: both sides, settings all over the strokes."""
+    fast, ref = compiled_and_numpy(planner)
+    assert fast.compiled and not ref.compiled
     rng = np.random.default_rng(12)
     box = fast.robot.stroke_bounds()
     seen = set()
@@ -382,14 +387,11 @@ def test_the_plan_s_safety_check_compiled_is_the_numpy_one_bit_for_bit():
     assert seen == {"unreachable", "reachable", "wrong side or infeasible", "safe"}
 
 
-def test_the_start_side_compiled_is_the_numpy_one():
+def test_the_start_side_compiled_is_the_numpy_one(planner):
     """Robot.singularity_side against its kernel (the plan's start side): both signs and no side at all."""
-    from prrr_planner.core import jit
     from prrr_planner.core.motion import RobotState
-    if not jit.available():
-        pytest.skip("numba not installed")
-    fast = RedundancyPlanner.from_files(ROBOT_YAML, MAP3, compiled=True)
-    ref = RedundancyPlanner.from_files(ROBOT_YAML, MAP3, compiled=False)
+    fast, ref = compiled_and_numpy(planner)
+    assert fast.compiled and not ref.compiled
     rng = np.random.default_rng(13)
     box = fast.robot.stroke_bounds()
     seen = set()
