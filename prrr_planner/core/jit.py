@@ -154,3 +154,27 @@ def use_compiled(requested: bool | None = True) -> bool:
                       KernelWarning, stacklevel=2)
     return False
 
+
+
+def array_or_record(build):
+    """A function ``as_record(x)`` for kernels: ``build(x)`` if ``x`` is an array, else ``x`` itself.
+
+    Python hands constants to a kernel as one float64 array, because numba types an array argument
+    in well under a microsecond and a nested named tuple in about ten on every call; the kernels read
+    them as a named record, built by ``build`` (a compiled function of the array). A kernel that
+    may be called from Python begins with ``rec = as_record(arg)``, so it takes either form: the
+    array from Python, the record from another kernel (then the call compiles to nothing).
+    """
+    def as_record(x):
+        return x if isinstance(x, tuple) else build(x)
+
+    if numba is not None:
+        from numba import types
+        from numba.extending import overload
+
+        @overload(as_record, inline="always")
+        def _as_record(x):
+            if isinstance(x, types.Array):
+                return lambda x: build(x)
+            return lambda x: x
+    return as_record

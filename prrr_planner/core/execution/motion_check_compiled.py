@@ -23,6 +23,7 @@ from ..kinematics.compiled import (
     platform_joint,
     wrap_angle,
 )
+from ..kinematics.geometry import as_geometry
 
 # Refusal codes of _check_kernel, in the reference's order of checks within a chunk (_NONE: no refusal);
 # _BOUND: the dexterity bound between samples is below the minimum at the smallest step (after all checks).
@@ -75,8 +76,9 @@ class Refusal(NamedTuple):
 
 # -- waypoints ---------------------------------------------------------------------------------------------
 @jit(nogil=True)
-def _assemble_kernel(q, x, y, phi, geo, out):
+def _assemble_kernel(q, x, y, phi, geometry, out):
     """Waypoint poses by forward kinematics, each from the previous one: fills ``out`` (T, 3), returns the count."""
+    geo = as_geometry(geometry)
     for k in range(q.shape[0]):
         mx, my = elbows(q[k], geo)[:2]
         converged, x, y, phi = forward_kinematics(mx, my, x, y, phi, geo)[:4]

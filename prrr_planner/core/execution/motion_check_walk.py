@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..jit import jit
+from ..kinematics.geometry import as_geometry
 from . import side_thread
 from .motion_bound import DEPTH
 from .motion_bound_compiled import HI, LO, SEG, first_intervals, halves, lower_bound
@@ -38,14 +39,15 @@ def _chunk_size(T, first, rules):
 
 
 @jit(nogil=True)
-def chunk_samples(times, positions, velocities, accelerations, degree, wp, first, lo, hi, geo, rules, ref, ref_known,
-                  dex):
+def chunk_samples(times, positions, velocities, accelerations, degree, wp, first, lo, hi, geometry, rules, ref,
+                  ref_known, dex):
     """Check samples ``lo`` .. ``hi`` - 1 of the chunk from segment ``first`` (see :func:`_check_chunk`).
 
     Returns (code, sample of the refusal, its value, joint, lowest dexterity, det A sign reference, whether
     it is known). Two parts of a chunk combine into the whole chunk's result: the lower code wins, the
     earlier part on a tie (given the first sample's reference, the later part checks as it would in order).
     """
+    geo = as_geometry(geometry)
     T, n = times.shape[0], rules.substeps
     inner = _chunk_size(T, first, rules)[0]
     q = np.empty(6)
@@ -68,7 +70,7 @@ def chunk_samples(times, positions, velocities, accelerations, degree, wp, first
 
 
 @jit
-def _check_chunk(times, positions, velocities, accelerations, degree, wp, first, geo, rules, ref, ref_known, dex):
+def _check_chunk(times, positions, velocities, accelerations, degree, wp, first, geometry, rules, ref, ref_known, dex):
     """Check the samples of segments first .. first + per_chunk (and the final waypoint if they are the last).
 
     The dexterity of every safe sample goes into ``dex``, indexed as the whole motion's samples.
@@ -77,6 +79,7 @@ def _check_chunk(times, positions, velocities, accelerations, degree, wp, first,
     det A sign reference, whether it is known): the lowest refusal code any sample has, at the first
     sample with it, as the reference reports the first check that fails anywhere in the chunk.
     """
+    geo = as_geometry(geometry)
     count = _chunk_size(times.shape[0], first, rules)[1]
     best, at, best_value, best_joint, lowest, ref, ref_known = chunk_samples(
         times, positions, velocities, accelerations, degree, wp, first, 0, count, geo, rules, ref, ref_known, dex)
@@ -99,12 +102,13 @@ def chunk_refusal(times, first, code, at, value, joint, ref, ref_known, rules, s
 
 
 @jit(nogil=True)
-def _check_chunks(times, positions, velocities, accelerations, degree, wp, geo, rules, dex):
+def _check_chunks(times, positions, velocities, accelerations, degree, wp, geometry, rules, dex):
     """Every chunk in order, as the reference walks them.
 
     Returns (the first chunk's Refusal, or code _NONE with the lowest dexterity and the samples of all;
     the det A sign reference).
     """
+    geo = as_geometry(geometry)
     T = times.shape[0]
     lowest, samples, first, ref, ref_known = np.inf, 0, 0, np.nan, False
     while first < T - 1:
@@ -120,8 +124,9 @@ def _check_chunks(times, positions, velocities, accelerations, degree, wp, geo, 
 
 
 @jit
-def first_reference(times, positions, velocities, accelerations, degree, wp, geo, rules):
+def first_reference(times, positions, velocities, accelerations, degree, wp, geometry, rules):
     """The det A sign of the motion's first sample and whether it is known (as the first chunk takes it)."""
+    geo = as_geometry(geometry)
     q = np.empty(6)
     _sample(times, positions, velocities, accelerations, degree, times[0], q)
     code, _, _, _, sign = _check_sample(q, wp, 0, min(1, times.shape[0] - 1), 0.0, geo, rules, np.nan, False, True)
@@ -129,16 +134,18 @@ def first_reference(times, positions, velocities, accelerations, degree, wp, geo
 
 
 @jit
-def bisect_rest(times, positions, velocities, accelerations, degree, wp, geo, rules, dex, ref, lowest, samples):
+def bisect_rest(times, positions, velocities, accelerations, degree, wp, geometry, rules, dex, ref, lowest, samples):
     """After every chunk passed (``lowest``, ``samples`` theirs): the bisection of the unproven intervals."""
+    geo = as_geometry(geometry)
     out = _bisect(times, positions, velocities, accelerations, degree, wp, geo, rules, dex, ref)
     return Refusal(out.code, out.t, out.seg, out.s, out.value, out.joint, min(lowest, out.lowest),
                    samples + out.samples)
 
 
 @jit(nogil=True)
-def _check_kernel(times, positions, velocities, accelerations, degree, wp, geo, rules):
+def _check_kernel(times, positions, velocities, accelerations, degree, wp, geometry, rules):
     """:func:`check_motion`'s loop over chunks and :func:`_check_segments`, one sample at a time: a Refusal."""
+    geo = as_geometry(geometry)
     T = times.shape[0]
     dex = np.empty((T - 1) * rules.substeps + 1)
     out, ref = _check_chunks(times, positions, velocities, accelerations, degree, wp, geo, rules, dex)
@@ -149,8 +156,9 @@ def _check_kernel(times, positions, velocities, accelerations, degree, wp, geo, 
 
 
 @jit
-def _bisect(times, positions, velocities, accelerations, degree, wp, geo, rules, dex, ref):
+def _bisect(times, positions, velocities, accelerations, degree, wp, geometry, rules, dex, ref):
     """The reference's ``_bisect``: check the midpoints of the unproven intervals round by round (a Refusal)."""
+    geo = as_geometry(geometry)
     rows = np.empty((dex.shape[0] - 1, 6))
     count = first_intervals(times, dex, rules.substeps, rules.min_dexterity, rows)
     lowest, samples, chunk = np.inf, 0, rules.chunk_samples

@@ -13,16 +13,17 @@ import numpy as np
 
 from ..jit import jit as compiled_function
 from ..kinematics.compiled import objective, platform_joint, singularity_side
-from ..kinematics.geometry import warm_up_geometry
+from ..kinematics.geometry import as_geometry, warm_up_geometry
 
 
 @compiled_function
-def segment_prefix(a, b, n, geo, side, floor):
+def segment_prefix(a, b, n, geometry, side, floor):
     """Leading samples a + (b - a)·k/n, k = 0..n, of a segment in (x, y, φ, λ₁, λ₂, λ₃) that are safe.
 
     Safe: feasible, on the side ``side`` of det A (when not 0) and criterion ≥ ``floor`` and > 0, as
     :meth:`reconfiguration._Edges.safe`. Returns the count of safe samples before the first unsafe one (n + 1: all).
     """
+    geo = as_geometry(geometry)
     inv = 1.0 / n
     for k in range(n + 1):
         t = k * inv
@@ -43,11 +44,12 @@ def _criterion(x, y, phi, lam, geo, side):
 
 
 @compiled_function
-def ends_kernel(a, b, geo, floor):
+def ends_kernel(a, b, geometry, floor):
     """(side, start safe, goal safe) of configurations a, b (6,), as ``reconfiguration._ends``.
 
     The side is ±1 where the criterion at a is > 0 on that side of det A, else 0.
     """
+    geo = as_geometry(geometry)
     side = singularity_side(a[0], a[1], a[2], (a[3], a[4], a[5]), geo)
     fa = _criterion(a[0], a[1], a[2], (a[3], a[4], a[5]), geo, side)
     fb = _criterion(b[0], b[1], b[2], (b[3], b[4], b[5]), geo, side)

@@ -21,6 +21,7 @@ import numpy as np
 
 from ..jit import jit
 from ..kinematics.compiled import elbows, forward_kinematics
+from ..kinematics.geometry import as_geometry
 from .motion_check_compiled import _interval
 from .timing_quintic_compiled import _d1, _d2, _d3, peak_maxima
 
@@ -29,11 +30,12 @@ OK, NONE, NOT_ASSEMBLED, NUMPY = 0, 1, 2, 3
 
 
 @jit
-def poses_by_fk(q, guess, geo):
+def poses_by_fk(q, guess, geometry):
     """Platform poses of joint rows ``q`` (N, 6) by Newton, row k from ``guess[k]`` (N, 3): (poses, converged).
 
     forward_kinematics_batch row by row: the last iterate where a row does not converge.
     """
+    geo = as_geometry(geometry)
     n = q.shape[0]
     poses = np.empty((n, 3))
     converged = np.empty(n, np.bool_)
@@ -129,12 +131,13 @@ def _largest_ratio(peaks, vmax, amax, jmax):
 
 
 @jit(nogil=True)
-def stop_along_kernel(times, P, V, A, t0, q0, v0, a0, pose0, vmax, amax, jmax, step, geo):
+def stop_along_kernel(times, P, V, A, t0, q0, v0, a0, pose0, vmax, amax, jmax, step, geometry):
     """stop._stop_along_numpy (compiled peaks) for the running quintic (times, P, V, A) at ``t0``.
 
     Returns (outcome, D, times, q, v, a, poses): OK, NONE (no D up to 8 s, or a pose does not converge)
     or NUMPY (a first D that is not finite: the numpy form raises as it always did).
     """
+    geo = as_geometry(geometry)
     top = 0.0
     for j in range(6):
         top = _max_step(top, abs(v0[j]) / amax[j], j == 0)
@@ -246,11 +249,12 @@ def _quintic_ratio(D, q0, v0, a0, vmax, amax, jmax):
 
 
 @jit(nogil=True)
-def stop_quintic_kernel(q0, v0, a0, pose0, vmax, amax, jmax, bisections, geo):
+def stop_quintic_kernel(q0, v0, a0, pose0, vmax, amax, jmax, bisections, geometry):
     """stop.stop_duration, then the FK of the stop's end from ``pose0``: (outcome, D, q₁ (6,), end pose (3,)).
 
     outcome OK, NONE (no stop within the limits: D would pass 60 s) or NOT_ASSEMBLED.
     """
+    geo = as_geometry(geometry)
     hi = 1e-3                                      # Python's max(1e-3, a, b): a NaN never wins
     x, y = 0.0, 0.0
     for j in range(6):

@@ -20,6 +20,7 @@ import math
 import numpy as np
 
 from ..jit import jit
+from ..kinematics.geometry import as_geometry
 from . import side_thread
 from .motion_check_compiled import _assemble_kernel
 from .timing_compiled import refined_timing
@@ -147,12 +148,13 @@ def timed_part_kernel(poses, positions, lo, hi, length, lim, cartesian_speed, co
 
 
 @jit
-def inserted_poses(q, out, missing, first_pose, geo):
+def inserted_poses(q, out, missing, first_pose, geometry):
     """Poses of the inserted waypoints ``missing`` (sorted) into ``out``, as trajectory.waypoint_poses (compiled).
 
     Each run of consecutive inserted waypoints by forward kinematics from the known pose before it (the
     path's first pose for a run at the start); rows of a run after one that does not converge stay NaN.
     """
+    geo = as_geometry(geometry)
     i, n = 0, len(missing)
     while i < n:
         j = i

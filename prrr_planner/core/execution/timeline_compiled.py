@@ -23,7 +23,7 @@ import numpy as np
 from .. import jit as _jit
 from ..jit import jit
 from ..kinematics.compiled import elbows, fmax, fmin, forward_kinematics
-from ..kinematics.geometry import warm_up_geometry
+from ..kinematics.geometry import as_geometry, warm_up_geometry
 from .motion_check_compiled import _interval, _sample
 
 QUINTIC = 5                  # degree of a trajectory with velocities and accelerations (1: lines, 3: Hermite)
@@ -98,8 +98,9 @@ def swept_distance(commanded, positions):
 
 
 @jit(nogil=True)
-def assemble(q, x, y, phi, geo):
+def assemble(q, x, y, phi, geometry):
     """Forward kinematics of joints q = (λ, θ) (6,) by Newton from (x, y, φ): (converged, x, y, φ), the last iterate."""
+    geo = as_geometry(geometry)
     mx, my = elbows(q, geo)[:2]
     return forward_kinematics(mx, my, x, y, phi, geo)[:4]
 

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..jit import jit
 from ..kinematics.compiled import inverse_kinematics_rows, wrap_angle
+from ..kinematics.geometry import as_geometry
 
 OK, UNREACHABLE, OFF_START, OUTSIDE = 0, 1, 2, 3
 START_TOLERANCE = 1e-6        # m and rad: the first waypoint against the start joints
@@ -61,7 +62,7 @@ def unwrap_into(theta, start, out):
 
 
 @jit(nogil=True)
-def waypoint_positions(poses, lams, geo, start, lower, upper):
+def waypoint_positions(poses, lams, geometry, start, lower, upper):
     """(positions (N, 6), code, waypoint, off): λ then θ of every waypoint, or the first problem.
 
     ``poses`` (N, 3) x, y [m], φ [rad]; ``lams`` (N, 3) m; ``start`` (6,) the joints the motion begins
@@ -69,6 +70,7 @@ def waypoint_positions(poses, lams, geo, start, lower, upper):
     OK, UNREACHABLE (``waypoint`` is the first), OFF_START (the first waypoint is ``off`` from ``start``),
     OUTSIDE (``waypoint`` holds the first joint outside its limits).
     """
+    geo = as_geometry(geometry)
     n = poses.shape[0]
     out = np.empty((n, 6))
     theta, ok = inverse_kinematics_rows(poses, lams, geo)

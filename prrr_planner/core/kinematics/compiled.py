@@ -21,6 +21,7 @@ import math
 import numpy as np
 
 from ..jit import jit
+from .geometry import as_geometry
 
 
 @jit(inline=True)
@@ -67,11 +68,12 @@ def chain_state(px, py, lam, ch, min_d2, negative_mode):
 
 
 @jit
-def inverse_kinematics_rows(poses, lambdas, geo):
+def inverse_kinematics_rows(poses, lambdas, geometry):
     """Robot.ik_from_state(Robot.state(poses, λ)) one pose at a time: θ (N, 3) [rad] (NaN where infeasible), ok (N,).
 
     ``poses`` (N, 3) x, y [m], φ [rad]; ``lambdas`` (N, 3) m. θ_i = atan2 of M - G = d - e of chain i.
     """
+    geo = as_geometry(geometry)
     n = poses.shape[0]
     theta = np.empty((n, 3))
     ok = np.empty(n, np.bool_)
@@ -160,12 +162,13 @@ def violation(d2, lam, ch):
 
 
 @jit
-def objective(lam, pt, geo, side):
+def objective(lam, pt, geometry, side):
     """Penalised criterion for λ (3-tuple) at one point: f = 1/κ(J_h) if feasible, else -violation.
 
     ``pt`` = the point's (P_x, P_y, (Rp)_x, (Rp)_y) per chain (3 4-tuples, see :func:`platform_joint`);
     with ``side`` = ±1 a feasible point whose det M does not have that sign scores -(f + min_penalty).
     """
+    geo = as_geometry(geometry)
     ch = geo.chains
     s0 = chain_state(pt[0][0], pt[0][1], lam[0], ch[0], geo.min_d2, geo.negative_mode)
     s1 = chain_state(pt[1][0], pt[1][1], lam[1], ch[1], geo.min_d2, geo.negative_mode)
@@ -184,11 +187,12 @@ def objective(lam, pt, geo, side):
 
 
 @jit
-def singularity_side(x, y, phi, lam, geo):
+def singularity_side(x, y, phi, lam, geometry):
     """:meth:`Robot.singularity_side` of one configuration (x, y [m], φ [rad], λ 3-tuple [m]).
 
     +1.0 or -1.0, the sign of det A where the configuration is feasible with a criterion > 0; else 0.0.
     """
+    geo = as_geometry(geometry)
     ch = geo.chains
     c, s = math.cos(phi), math.sin(phi)
     pt = (platform_joint(ch[0], x, y, c, s), platform_joint(ch[1], x, y, c, s), platform_joint(ch[2], x, y, c, s))

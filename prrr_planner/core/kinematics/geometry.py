@@ -1,10 +1,11 @@
 """The robot's geometry as compiled code reads it: one named record of floats, built once per robot.
 
 Every compiled kernel (the criterion, the optimizer, the motion check, the reconfiguration's segment check)
-takes a :class:`KernelGeometry` as an argument, never a global, so that a cached kernel cannot go stale when
-the robot's constants change. The values are those the numpy reference computes (``link1 ** 2`` and so
-on), so that the kernels round as it does. Named tuples of floats: passed by value, field access by name,
-no reference counting per call.
+takes the geometry as an argument, never a global, so that a cached kernel cannot go stale when the robot's
+constants change. The values are those the numpy reference computes (``link1 ** 2`` and so on), so that the
+kernels round as it does. Python passes them as one float64 array (:func:`kernel_geometry`, cheap for numba
+to type at each call); a kernel reads them as a :class:`KernelGeometry` (:func:`as_geometry`): named tuples
+of floats, passed by value, field access by name, no reference counting per call.
 """
 
 from __future__ import annotations
@@ -12,6 +13,9 @@ from __future__ import annotations
 import weakref
 from typing import NamedTuple
 
+import numpy as np
+
+from ..jit import array_or_record, jit
 from .forward import FK_MAX_ITERATIONS, fk_tolerance
 from .robot import MIN_DISTANCE, MIN_PENALTY, Robot
 
@@ -59,30 +63,68 @@ class KernelGeometry(NamedTuple):
     fk_max_iterations: int
 
 
+_CHAIN_SIZE = len(ChainConstants._fields)
+GEOMETRY_SIZE = 3 * _CHAIN_SIZE + len(KernelGeometry._fields) - 1    # the array of kernel_geometry: 49 floats
+
 _CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
-def kernel_geometry(robot: Robot) -> KernelGeometry:
-    """The :class:`KernelGeometry` of ``robot`` (built once per robot, then cached)."""
+def _as_array(geometry: KernelGeometry) -> np.ndarray:
+    """``geometry`` as the (GEOMETRY_SIZE,) float64 array the kernels take: the chains' fields, then the rest."""
+    values = [v for chain in geometry.chains for v in chain] + [float(v) for v in geometry[1:]]
+    out = np.array(values, dtype=np.float64)
+    out.flags.writeable = False
+    return out
+
+
+def geometry_record(robot: Robot) -> KernelGeometry:
+    """The :class:`KernelGeometry` of ``robot``: its chains' constants, the criterion's and the FK's."""
+    cfg = robot.config
+    u = cfg.rail_directions
+    l1sq, l2sq = cfg.link1 ** 2, cfg.link2 ** 2
+    rows = (cfg.base_joints[:, 0], cfg.base_joints[:, 1], u[:, 0], u[:, 1], cfg.link1, l1sq, l2sq,
+            l1sq - l2sq, cfg.platform_joints[:, 0], cfg.platform_joints[:, 1], cfg.stroke_min, cfg.stroke_max,
+            cfg.link1 + cfg.link2, abs(cfg.link1 - cfg.link2))
+    chains = tuple(ChainConstants(*(float(row[i]) for row in rows)) for i in range(3))
+    length = float(cfg.characteristic_length)
+    return KernelGeometry(chains, MIN_DISTANCE ** 2, MIN_PENALTY, length, 1.0 / length,
+                          bool(cfg.mode_sign < 0), fk_tolerance(cfg), FK_MAX_ITERATIONS)
+
+
+def kernel_geometry(robot: Robot) -> np.ndarray:
+    """(GEOMETRY_SIZE,) float64, read-only: ``robot``'s :class:`KernelGeometry` as kernels take it from Python.
+
+    Built once per robot, then cached.
+    """
     if robot not in _CACHE:
-        cfg = robot.config
-        u = cfg.rail_directions
-        l1sq, l2sq = cfg.link1 ** 2, cfg.link2 ** 2
-        rows = (cfg.base_joints[:, 0], cfg.base_joints[:, 1], u[:, 0], u[:, 1], cfg.link1, l1sq, l2sq,
-                l1sq - l2sq, cfg.platform_joints[:, 0], cfg.platform_joints[:, 1], cfg.stroke_min, cfg.stroke_max,
-                cfg.link1 + cfg.link2, abs(cfg.link1 - cfg.link2))
-        chains = tuple(ChainConstants(*(float(row[i]) for row in rows)) for i in range(3))
-        length = float(cfg.characteristic_length)
-        _CACHE[robot] = KernelGeometry(chains, MIN_DISTANCE ** 2, MIN_PENALTY, length, 1.0 / length,
-                                       bool(cfg.mode_sign < 0), fk_tolerance(cfg), FK_MAX_ITERATIONS)
+        _CACHE[robot] = _as_array(geometry_record(robot))
     return _CACHE[robot]
 
 
-def warm_up_geometry() -> KernelGeometry:
-    """A :class:`KernelGeometry` of the real types (unit links, no offsets): what warm-ups compile with."""
+def warm_up_geometry() -> np.ndarray:
+    """A geometry of the real types (unit links, no offsets), as :func:`kernel_geometry`: what warm-ups compile with."""
     chain = ChainConstants(0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, -1.0, 1.0, 2.0, 0.0)
-    return KernelGeometry((chain, chain, chain), MIN_DISTANCE ** 2, MIN_PENALTY, 1.0, 1.0, False, 2e-12,
-                          FK_MAX_ITERATIONS)
+    return _as_array(KernelGeometry((chain, chain, chain), MIN_DISTANCE ** 2, MIN_PENALTY, 1.0, 1.0, False,
+                                    2e-12, FK_MAX_ITERATIONS))
+
+
+@jit(inline=True)
+def _chain_from(a, o):
+    return ChainConstants(a[o], a[o + 1], a[o + 2], a[o + 3], a[o + 4], a[o + 5], a[o + 6], a[o + 7], a[o + 8],
+                          a[o + 9], a[o + 10], a[o + 11], a[o + 12], a[o + 13])
+
+
+@jit(inline=True)
+def _record_from(a):
+    """The :class:`KernelGeometry` of an array of :func:`kernel_geometry` (the same float64 values)."""
+    o = 3 * _CHAIN_SIZE
+    return KernelGeometry((_chain_from(a, 0), _chain_from(a, _CHAIN_SIZE), _chain_from(a, 2 * _CHAIN_SIZE)),
+                          a[o], a[o + 1], a[o + 2], a[o + 3], a[o + 4] != 0.0, a[o + 5], int(a[o + 6]))
+
+
+as_geometry = array_or_record(_record_from)
+"""In a kernel: the :class:`KernelGeometry` of its geometry argument, the array of :func:`kernel_geometry`
+(from Python) or the record itself (from another kernel)."""
 
 
 def check_side(side) -> float:

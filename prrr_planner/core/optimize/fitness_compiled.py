@@ -13,7 +13,7 @@ import numpy as np
 
 from ..jit import jit
 from ..kinematics.compiled import fmin, objective
-from ..kinematics.geometry import check_side, kernel_geometry
+from ..kinematics.geometry import as_geometry, check_side, kernel_geometry
 from ..kinematics.robot import Robot
 from .spso import Evaluated
 
@@ -49,8 +49,9 @@ def _lambdas(q, free):
 
 
 @jit
-def criterion_matrix(Q, free, geo, side, px, py, rpx, rpy):
+def criterion_matrix(Q, free, geometry, side, px, py, rpx, rpy):
     """The penalised criterion for settings Q (S, r) at every point: (S, K)."""
+    geo = as_geometry(geometry)
     n, K = Q.shape[0], px.shape[1]
     out = np.empty((n, K))
     for s in range(n):
@@ -62,8 +63,9 @@ def criterion_matrix(Q, free, geo, side, px, py, rpx, rpy):
 
 # -- the fitness F(O, q) (negated, for the minimiser) ---------------------------------------------
 @jit
-def _fitness_full(Q, n, free, geo, side, px, py, rpx, rpy, values, cost, score):
+def _fitness_full(Q, n, free, geometry, side, px, py, rpx, rpy, values, cost, score):
     """Unchanged fitness of the first n rows of Q: values = -min over all K points; score = min over particles."""
+    geo = as_geometry(geometry)
     K = px.shape[1]
     for k in range(K):
         score[k] = math.inf
@@ -97,7 +99,7 @@ def _sort_order(order, score):
 
 
 @jit
-def _fitness_early(Q, n, free, geo, side, px, py, rpx, rpy, bound, values, cost, score, order, seen, acc):
+def _fitness_early(Q, n, free, geometry, side, px, py, rpx, rpy, bound, values, cost, score, order, seen, acc):
     """Early-terminating fitness (Sec. III-C), one particle at a time, one point at a time.
 
     Points in ascending order of ``score`` (worst first, ``order`` is updated to it); particle s
@@ -105,6 +107,7 @@ def _fitness_early(Q, n, free, geo, side, px, py, rpx, rpy, bound, values, cost,
     more) and is charged the points it evaluated. A point's score becomes the minimum over the
     particles that reached it.
     """
+    geo = as_geometry(geometry)
     K = px.shape[1]
     _sort_order(order, score)
     for k in range(K):

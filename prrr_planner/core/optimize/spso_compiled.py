@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from ..jit import jit, objmode
-from ..kinematics.geometry import check_side, kernel_geometry, warm_up_geometry
+from ..kinematics.geometry import as_geometry, check_side, kernel_geometry, warm_up_geometry
 from ..kinematics.robot import Robot
 from .fitness_compiled import _fitness_early, _fitness_full, point_arrays
 from .spso import C, SPSOResult, W, check_arguments
@@ -112,12 +112,13 @@ def _now():
 
 @jit
 def _spso_kernel(rng, lo, hi, size, budget, has_target, target, time_budget, start, stagnation, stagnation_tol,
-                 p_link, early, coef, free, geo, side, px, py, rpx, rpy):
+                 p_link, early, coef, free, geometry, side, px, py, rpx, rpy):
     """SPSO-2011 over the path objective; returns (x, value, evaluations, iterations, reached, stop code).
 
     ``budget`` is the FE budget (int64 max for none); ``time_budget`` < 0 and ``stagnation`` < 0
     switch those rules off; ``start`` is the ``time.perf_counter()`` the time budget counts from.
     """
+    geo = as_geometry(geometry)
     D, K = lo.size, px.shape[1]
     x = np.empty((size, D))
     for s in range(size):
