@@ -23,6 +23,7 @@ MAP3 = ROOT / "config" / "maps" / "radius_map_r3.npz"
 NS = 1_000_000_000
 MS = NS // 1000
 T0 = 1_700_000_000 * NS                 # ROS time now: the nanoseconds of a real clock
+L = 0.3                                 # m: between_waypoints scales its distance by it (not the pose)
 
 
 @pytest.fixture(scope="module")
@@ -89,6 +90,30 @@ def test_timeline_samples_are_the_numpy_reference(motions):
         np.testing.assert_array_equal(np.r_[got.positions, got.velocities, got.accelerations],
                                       np.r_[expected.positions, expected.velocities, expected.accelerations])
         assert (got.waypoint, got.t, got.segment) == (expected.waypoint, expected.t, expected.segment)
+
+
+def test_states_many_and_their_fk_guesses_are_each_time_sampled_alone(motions):
+    # The continuation's arrays against Timeline.sample and TimelineSample.between_waypoints, time by time.
+    hold_pose = np.array([0.6, 0.45, 0.1])
+    for tl in timelines(motions):
+        at = times_on(tl, np.random.default_rng(3))
+        states = tl.states_many(at)
+        guesses = states.fk_guesses(hold_pose)
+        held = 0
+        for i, t in enumerate(at):
+            one = tl.sample(int(t))
+            np.testing.assert_array_equal(np.r_[states.positions[i], states.velocities[i], states.accelerations[i]],
+                                          np.r_[one.positions, one.velocities, one.accelerations])
+            assert (states.waypoints[i], states.t[i], states.segments[i]) == (one.waypoint, one.t, one.segment)
+            near = one.between_waypoints(L)
+            np.testing.assert_array_equal(guesses[i], hold_pose if near is None else near[0])
+            held += near is None
+        assert 0 < held < len(at)                   # both the held state and the segments were sampled
+        assert states.fk_guesses(None) is None       # holding with no pose: no guesses at all
+        no_poses = Timeline(motions[0].positions[0], compiled=tl.compiled)
+        m = motions[0]
+        no_poses.switch(T0, JointTrajectory(m.times, m.positions, m.velocities, None, accelerations=m.accelerations))
+        assert no_poses.states_many(np.array([T0 + MS])).fk_guesses(hold_pose) is None
 
 
 def test_the_deviation_of_a_joint_state_is_the_numpy_reference(motions):

@@ -96,18 +96,11 @@ def continuation(robot: Robot, timeline: Timeline, from_ns: int, to_ns: int,
     if to_ns <= from_ns:
         raise ValueError("a continuation needs to_ns > from_ns")
     at = _breakpoints(timeline, from_ns, to_ns)
-    samples = timeline.sample_many(at)
-    positions = np.array([s.positions for s in samples])
-    L = robot.config.characteristic_length
-    near = [s.between_waypoints(L) for s in samples]
-    near = [(hold_pose, 0.0) if n is None and s.segment is None and hold_pose is not None else n
-            for n, s in zip(near, samples)]
-    poses = None
-    if all(n is not None for n in near):          # one batch FK, each started on the timeline's assembly
-        poses = _poses_by_fk(robot, positions, np.array([n[0] for n in near], dtype=np.float64), compiled)
-    return JointTrajectory((at - at[0]) * 1e-9, positions, np.array([s.velocities for s in samples]),
-                           poses,
-                           accelerations=np.array([s.accelerations for s in samples]))
+    states = timeline.states_many(at)
+    guess = states.fk_guesses(hold_pose)          # one batch FK, each row started on the timeline's assembly
+    poses = None if guess is None else _poses_by_fk(robot, states.positions, guess, compiled)
+    return JointTrajectory((at - at[0]) * 1e-9, states.positions, states.velocities, poses,
+                           accelerations=states.accelerations)
 
 
 def hand_over(robot: Robot, timeline: Timeline, stamp_ns: int, takeover_ns: int, motion: JointTrajectory,

@@ -109,6 +109,56 @@ class TimelineSample:
         return self.segment is None or self.t >= self.segment.trajectory.duration
 
 
+@dataclass(frozen=True)
+class TimelineStates:
+    """States of a timeline at n times, as arrays (:meth:`Timeline.states_many`).
+
+    Attributes
+    ----------
+    positions, velocities, accelerations : (n, 6) as :class:`TimelineSample`'s (0 while holding).
+    segments : the segment running at each time (None while holding the initial state).
+    waypoints : (n,) the waypoint index i of each (0 while holding).
+    t : (n,) time since its segment's start, s (0 while holding).
+    runs : (lo, hi, segment) for each run of consecutive rows on one segment (or on the held state).
+    """
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+    segments: tuple
+    waypoints: np.ndarray
+    t: np.ndarray
+    runs: tuple
+
+    def fk_guesses(self, hold_pose=None) -> np.ndarray | None:
+        """(n, 3) the poses of :meth:`TimelineSample.between_waypoints` of each row, ``hold_pose`` while holding.
+
+        None where a row has none (a segment without waypoint poses, or holding with no ``hold_pose``). The
+        same operations row by row, so the same values.
+        """
+        out = np.empty((len(self.t), 3))
+        for lo, hi, seg in self.runs:
+            if seg is None:
+                if hold_pose is None:
+                    return None
+                out[lo:hi] = hold_pose
+                continue
+            traj = seg.trajectory
+            if traj.poses is None:
+                return None
+            if len(traj.times) < 2:
+                out[lo:hi] = traj.poses[-1]
+                continue
+            i, t = self.waypoints[lo:hi], self.t[lo:hi]
+            finished = t >= traj.duration
+            i = np.where(finished, 0, i)
+            t0, t1 = traj.times[i], traj.times[i + 1]
+            s = np.minimum(np.maximum((t - t0) / (t1 - t0), 0.0), 1.0)
+            p0 = traj.poses[i]
+            out[lo:hi] = np.where(finished[:, None], traj.poses[-1], p0 + s[:, None] * (traj.poses[i + 1] - p0))
+        return out
+
+
 class Timeline:
     """Trajectories with absolute start times, after an initial state held at rest.
 
@@ -167,23 +217,37 @@ class Timeline:
 
     def sample_many(self, times_ns) -> list[TimelineSample]:
         """:meth:`sample` at each of ``times_ns`` (increasing), with one spline evaluation per segment."""
-        times_ns = [int(t) for t in times_ns]
-        starts = [s.start_ns for s in self._segments]
-        index = [bisect_right(starts, t) - 1 for t in times_ns]
-        out: list[TimelineSample | None] = [None] * len(times_ns)
-        for k in set(index):
-            rows = [i for i, j in enumerate(index) if j == k]
+        states = self.states_many(times_ns)
+        return [TimelineSample(states.positions[i], states.velocities[i], states.segments[i], int(states.waypoints[i]),
+                               float(states.t[i]), states.accelerations[i]) for i in range(len(states.t))]
+
+    def states_many(self, times_ns) -> TimelineStates:
+        """The states of :meth:`sample_many` at ``times_ns`` (n,) as arrays, one spline call per segment run."""
+        at = np.asarray(times_ns, dtype=np.int64).reshape(-1)
+        n = len(at)
+        starts = np.array([s.start_ns for s in self._segments], dtype=np.int64)
+        index = np.searchsorted(starts, at, side="right") - 1         # bisect_right: the segment running then
+        pos, vel, acc = np.empty((n, 6)), np.zeros((n, 6)), np.zeros((n, 6))
+        waypoints, t = np.zeros(n, dtype=np.int64), np.zeros(n)
+        segments: list[Segment | None] = [None] * n
+        runs, lo = [], 0
+        while lo < n:
+            k, hi = int(index[lo]), lo + 1
+            while hi < n and index[hi] == k:
+                hi += 1
             if k < 0:
-                for i in rows:
-                    out[i] = TimelineSample(self._hold.copy(), np.zeros(6), None, 0, 0.0)
-                continue
-            seg = self._segments[k]
-            t = np.array([(times_ns[i] - seg.start_ns) * 1e-9 for i in rows])
-            js = seg.sample(t, self.compiled)
-            acc = np.zeros((len(rows), 6)) if js.accelerations is None else js.accelerations
-            for n, i in enumerate(rows):
-                out[i] = TimelineSample(js.positions[n], js.velocities[n], seg, int(js.segment[n]), float(t[n]), acc[n])
-        return out
+                pos[lo:hi] = self._hold
+            else:
+                seg = self._segments[k]
+                t[lo:hi] = (at[lo:hi] - seg.start_ns) * 1e-9
+                js = seg.sample(t[lo:hi], self.compiled)
+                pos[lo:hi], vel[lo:hi], waypoints[lo:hi] = js.positions, js.velocities, js.segment
+                if js.accelerations is not None:
+                    acc[lo:hi] = js.accelerations
+                segments[lo:hi] = [seg] * (hi - lo)
+            runs.append((lo, hi, None if k < 0 else self._segments[k]))
+            lo = hi
+        return TimelineStates(pos, vel, acc, tuple(segments), waypoints, t, tuple(runs))
 
     def positions_many(self, times_ns) -> np.ndarray:
         """(n, 6) the positions of :meth:`sample_many` at ``times_ns`` (n,), without the rest of the samples.
