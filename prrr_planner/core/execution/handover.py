@@ -125,12 +125,12 @@ def hand_over(robot: Robot, timeline: Timeline, stamp_ns: int, takeover_ns: int,
     n = len(head.times)
 
     # The motion's own first point (its exact values) replaces the continuation's last sample.
-    positions = np.vstack([head.positions[:-1], motion.positions])
-    velocities = np.vstack([head.velocities[:-1], motion.velocities])
+    positions = np.concatenate((head.positions[:-1], motion.positions))
+    velocities = np.concatenate((head.velocities[:-1], motion.velocities))
     accelerations = (None if motion.accelerations is None
-                     else np.vstack([head.accelerations[:-1], motion.accelerations]))
-    poses = None if head.poses is None or motion.poses is None else np.vstack([head.poses[:-1], motion.poses])
-    trajectory = JointTrajectory(np.r_[head.times[:-1], lead + motion.times], positions, velocities,
+                     else np.concatenate((head.accelerations[:-1], motion.accelerations)))
+    poses = None if head.poses is None or motion.poses is None else np.concatenate((head.poses[:-1], motion.poses))
+    trajectory = JointTrajectory(np.concatenate((head.times[:-1], lead + motion.times)), positions, velocities,
                                  poses, n - 1 + motion.reconfiguration_points,
                                  motion.min_dexterity, accelerations)
     return HandOver(int(stamp_ns), int(takeover_ns), trajectory, n)

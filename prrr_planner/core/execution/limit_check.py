@@ -38,7 +38,7 @@ def peak_ratios(times, q, vel, acc, limits: JointLimits, compiled: bool | None =
     if len(times) < 2:
         return np.zeros((3, 6))
     peaks = _peaks(times, q, vel, acc, compiled)
-    tops = np.vstack([limits.max_velocity, limits.max_acceleration, limits.max_jerk])
+    tops = np.array([limits.max_velocity, limits.max_acceleration, limits.max_jerk], dtype=np.float64)
     return np.where(np.isfinite(tops), peaks / tops, 0.0)
 
 

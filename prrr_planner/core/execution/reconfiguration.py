@@ -116,7 +116,7 @@ class _Edges:
             n = max(self.steps(a, b), min_segments)
             parts.append(self.samples(a, b, n)[:-1])
         parts.append(vertices[-1][None])
-        return np.vstack(parts)
+        return np.concatenate(parts)
 
 
 class _Tree:

@@ -201,5 +201,5 @@ def timed_motion(poses, positions, k: int, length: float, reconf_limits, limits,
     times = np.empty(n0 + len(t1) - 1)
     times[:n0] = t0 + 0.0
     times[n0:] = t1[1:] + t0[n0 - 1]
-    return (times, np.vstack((q0, q1[1:])), np.vstack((v0, v1[1:])), np.vstack((a0, a1[1:])),
+    return (times, np.concatenate((q0, q1[1:])), np.concatenate((v0, v1[1:])), np.concatenate((a0, a1[1:])),
             np.concatenate((s0, s1[1:])), n0)

@@ -280,8 +280,8 @@ def build_trajectory(robot: Robot, plan, start, settings: MotionSettings, *, lim
                     stroke_margin=stroke_margin, **({} if compiled is None else {"compiled": compiled}))
     if not reconf.success:
         return TrajectoryResult(None, reconf.message, reconf)
-    poses = np.vstack([reconf.poses, _whole_turns_on(path_poses[1:], reconf.poses[-1, 2] - path_poses[0, 2])])
-    lams = np.vstack([reconf.lambdas, np.broadcast_to(lam, (len(path_poses) - 1, 3))])
+    poses = np.concatenate((reconf.poses, _whole_turns_on(path_poses[1:], reconf.poses[-1, 2] - path_poses[0, 2])))
+    lams = np.concatenate((reconf.lambdas, np.broadcast_to(lam, (len(path_poses) - 1, 3))))
     positions, problem = waypoint_positions(robot, poses, lams, rest_joints, compiled)
     if problem:
         return TrajectoryResult(None, problem, reconf)
@@ -358,6 +358,6 @@ def _limit_triple(limits: JointLimits) -> tuple[np.ndarray, np.ndarray, np.ndarr
 def _after_stop(stop, times, q, v, a, poses, n_reconf) -> tuple:
     """The stop's waypoints, then the timed motion (which begins where the stop ends, at rest)."""
     D, k = stop.times[-1], len(stop.times) - 1
-    return (np.r_[stop.times[:-1], times + D], np.vstack([stop.positions[:-1], q]),
-            np.vstack([stop.velocities[:-1], v]), np.vstack([stop.accelerations[:-1], a]),
-            np.vstack([stop.poses[:-1], poses]), n_reconf + k)
+    return (np.concatenate((stop.times[:-1], times + D)), np.concatenate((stop.positions[:-1], q)),
+            np.concatenate((stop.velocities[:-1], v)), np.concatenate((stop.accelerations[:-1], a)),
+            np.concatenate((stop.poses[:-1], poses)), n_reconf + k)
