@@ -30,7 +30,7 @@ COMMANDS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 # observations; a test's joint states).
 EVERYTHING = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 # Paths: every path DDS delivers must get an outcome, so none may be dropped by a full history; the
-# callback only enqueues, so the history drains as fast as it fills.
+# callback plans at most one path before it returns (the rest it only enqueues), so the history drains.
 PATHS = EVERYTHING
 # Trajectories take over at their stamps in order, so the controller takes each one (a short burst).
 TRAJECTORIES = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)

@@ -10,28 +10,31 @@ from prrr_planner.core.execution.handover import HandOver
 from prrr_planner.core.execution.limit_check import limit_ratios
 from prrr_planner.core.kinematics.limits import JointLimits
 from prrr_planner.core.motion import Motion
-from prrr_planner.core.planner import Plan
+from prrr_planner.core.planner import Plan, RedundancyPlanner
 from prrr_planner.nodes import protocol
 from prrr_planner.nodes.common import stamp_key_of
+from prrr_planner.nodes.path_turns import PathJob
 
 
 @dataclass(frozen=True)
-class PathJob:
-    """A received path: its sequence number, its CDR bytes, and when it arrived (perf_counter, s)."""
+class PublishedPath:
+    """A path whose trajectory is out, waiting for its confirmation: what its outcome needs.
 
-    seq: int
-    data: bytes
-    received: float
+    ``marks``: perf_counter times (s) of its steps so far (:func:`ok_figures` reads them).
+    """
 
-    @property
-    def stamp(self) -> str:
-        """Its header stamp as the protocol's ``sec.nanosec`` key (its outcome names it); '' if garbled."""
-        return stamp_key_of(self.data)
+    job: PathJob
+    planner: RedundancyPlanner
+    settings: object              # the PlannerNodeSettings it was planned with
+    plan: Plan
+    motion: Motion
+    handover: HandOver
+    marks: list
 
 
 def job_values(job: PathJob, outcome: protocol.Outcome, reason: str) -> dict:
     """The values that name the outcome of ``job``."""
-    return protocol.outcome_values(job.seq, job.stamp, outcome, reason)
+    return protocol.outcome_values(job.seq, stamp_key_of(job.data), outcome, reason)
 
 
 def plan_figures(plan: Plan) -> dict:

@@ -12,9 +12,11 @@ Topics (relative names resolve in the node's namespace)
 ~/markers (visualization_msgs/MarkerArray, out): path, optimization points with discs, robot at the first pose.
 joint_states and <controller_name>/end_effector_pose (in): where the robot is.
 
-The subscription callback only enqueues (every path DDS delivers is kept: KEEP_ALL); a worker thread
-plans the newest path and reports the others as superseded. A motion is published only if the core's
-invariant holds (``RedundancyPlanner.plan_motion``: safe along the whole continuous motion, ending at
+A path that finds the node idle is planned and published at once on the thread that received it (waking
+another thread costs 0.5-1 ms on a shared machine); the worker thread then confirms it. Paths that come
+while one is in hand are queued (every path DDS delivers is kept: KEEP_ALL); the worker plans the newest
+and reports the others as superseded. One path is in hand at a time, on either thread. A motion is published
+only if the core's invariant holds (``RedundancyPlanner.plan_motion``: safe along the whole continuous motion, ending at
 the path's last pose). It begins from the state the robot will have when it takes over: the planner
 keeps the timeline of the trajectories it sent (what it commanded) and plans from it; the joint states
 are a plausibility check of it (``state_tolerance``, ``state_lag_ms``; none older than
@@ -27,7 +29,6 @@ take-over; ``<node>: execution`` then reports done or deviated.
 
 from __future__ import annotations
 
-import threading
 import time
 
 import numpy as np
@@ -60,7 +61,8 @@ from prrr_planner.nodes.common import (
 from prrr_planner.nodes.conversions import MessageError, poses_from_path_arrays
 from prrr_planner.nodes.joint_state_inbox import IDLE_REFRESH_S, clock_problem
 from prrr_planner.nodes.markers import plan_markers
-from prrr_planner.nodes.path_outcome import PathJob, job_values, ok_figures, peak_shares, plan_figures
+from prrr_planner.nodes.path_outcome import PublishedPath, job_values, ok_figures, peak_shares, plan_figures
+from prrr_planner.nodes.path_turns import PathJob, PathTurns, Steps
 from prrr_planner.nodes.planner_settings import (
     DECLARED,
     PARAMETERS,
@@ -113,14 +115,10 @@ class PlannerNode(Node):
         self.pub_markers = self.create_publisher(MarkerArray, "~/markers", LATCHED)
         self.sub_path = self.create_subscription(Path, "~/path", self._on_path, PATHS, raw=True)
 
-        self._cond = threading.Condition()
-        self._pending: list[PathJob] = []           # not yet planned, oldest first
-        self._sequence = 0
-        self._answered = 0
-        self._busy = False
-        self._running = True
-        self._worker = threading.Thread(target=self._work, name="prrr_planner_worker", daemon=True)
-        self._worker.start()
+        self.turns = PathTurns(Steps(snapshot=lambda: (self.planner, self.settings),
+                                     start=lambda job, context: self._start(job, *context), finish=self._finish,
+                                     supersede=self._supersede, idle=self._idle, failed=self._failed,
+                                     idle_period=lambda: WATCH_PERIOD_S if self.link.watch.active else IDLE_REFRESH_S))
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
         self._setup = SetupWatch(self, DECLARED)
@@ -160,7 +158,7 @@ class PlannerNode(Node):
         return SetParametersResult(successful=not reason, reason=reason)
 
     def _apply_parameters(self, params) -> None:
-        with self._cond:                          # swap between plans, never during one
+        with self.turns.lock:                     # swap between plans, never during one
             self._values = {**self._values, **{p.name: p.value for p in params}}
             self.settings = settings_from(self._values, self._robot_limits)
             self.link.tracker.check = self.settings.state_check
@@ -170,43 +168,23 @@ class PlannerNode(Node):
 
     # -- inputs -----------------------------------------------------------------------------------
     def _on_path(self, data: bytes) -> None:
-        with self._cond:                          # only enqueue: the worker decodes and plans
-            self._sequence += 1
-            self._pending.append(PathJob(self._sequence, data, time.perf_counter()))
-            self._cond.notify()
+        self.turns.receive(data)
 
     # -- planning ---------------------------------------------------------------------------------
-    def _work(self) -> None:
-        while True:
-            with self._cond:
-                while not self._pending and self._running:
-                    period = WATCH_PERIOD_S if self.link.watch.active else IDLE_REFRESH_S
-                    if not self._cond.wait(timeout=period):
-                        break                     # no path: look at the execution watched, take the joint states
-                if not self._running:
-                    return
-                batch, self._pending = self._pending, []
-                planner, settings = self.planner, self.settings
-                self._busy = bool(batch)
-            try:
-                if not batch:
-                    self._take_joint_states_ahead()
-                    if self.link.watch.active:
-                        self.link.watch.look()
-                    continue
-                if len(batch) > 1:
-                    self._supersede(batch[:-1], batch[-1].seq)
-                self._handle(batch[-1], planner, settings)
-            except Exception as exc:             # never let one path take the node down
-                message = f"internal error {type(exc).__name__}: {exc}"
-                if batch:
-                    self.get_logger().error(f"path {batch[-1].seq}: {message}")
-                    self._report(batch[-1], protocol.Outcome.ERROR, message, None)
-                else:
-                    self.get_logger().error(f"watching the execution: {message}", throttle_duration_sec=10.0)
-            finally:
-                with self._cond:
-                    self._busy = False
+    def _idle(self) -> None:
+        """While no path comes: the joint states taken ahead, the execution watched."""
+        self._take_joint_states_ahead()
+        if self.link.watch.active:
+            self.link.watch.look()
+
+    def _failed(self, job: PathJob | None, exc: Exception) -> None:
+        """An unexpected error of a step: the path's one outcome (error), or one log line of the idle work."""
+        message = f"internal error {type(exc).__name__}: {exc}"
+        if job is None:
+            self.get_logger().error(f"watching the execution: {message}", throttle_duration_sec=10.0)
+            return
+        self.get_logger().error(f"path {job.seq}: {message}")
+        self._report(job, protocol.Outcome.ERROR, message, None)
 
     def _take_joint_states_ahead(self) -> None:
         """The joint states waiting now, taken and decoded, so that the next path finds a few, not 128."""
@@ -222,13 +200,13 @@ class PlannerNode(Node):
         outcome = protocol.Outcome.SUPERSEDED
         statuses = [self.diagnostics.status(protocol.PATH_STATUS, outcome.level, message,
                                             job_values(job, outcome, message)) for job in older]
-        with self._cond:
-            self._answered += len(older)
+        with self.turns.lock:
+            self.turns.answered += len(older)
         self.diagnostics.publish(statuses)
         self.get_logger().info(f"paths {older[0].seq}..{older[-1].seq} ({len(older)}) superseded by path {newest}")
 
-    def _handle(self, job: PathJob, planner: RedundancyPlanner, settings: PlannerNodeSettings) -> None:
-        """Decode -> where the robot is (tracker) -> plan and motion -> publish -> confirmed from the joint states."""
+    def _start(self, job: PathJob, planner: RedundancyPlanner, settings: PlannerNodeSettings) -> PublishedPath | None:
+        """Decode -> where the robot is (tracker) -> plan and motion -> published; None if answered (refused)."""
         marks = [time.perf_counter()]
         try:
             poses = poses_from_path_arrays(decode_path(job.data), settings.frame_id)
@@ -243,26 +221,34 @@ class PlannerNode(Node):
             plan, motion, handover = self._plan_motion(planner, poses, now, settings, marks)
             self._publish(plan, handover, settings)
             marks.append(time.perf_counter())
-            reason = self.link.confirm(job.seq, handover, settings)
-            if reason is not None:
-                raise _Refusal(reason, plan)
-            marks.append(time.perf_counter())
         except (MessageError, StateUnknown) as exc:
             self._report(job, protocol.Outcome.ERROR, str(exc), None)
-            return
+            return None
         except _Refusal as exc:
             self._report(job, protocol.Outcome.ERROR, str(exc), exc.plan)
+            return None
+        return PublishedPath(job, planner, settings, plan, motion, handover, marks)
+
+    def _finish(self, p: PublishedPath) -> None:
+        """Confirmed from the joint states (or refused), then the one outcome of the path."""
+        try:
+            reason = self.link.confirm(p.job.seq, p.handover, p.settings)
+        except (MessageError, StateUnknown) as exc:
+            reason = str(exc)
+        if reason is not None:
+            self._report(p.job, protocol.Outcome.ERROR, reason, p.plan)
             return
-        limits = settings.motion.joint_limits                 # the limits motion_for_plan timed it under
-        shares = peak_shares(motion.trajectory, planner.robot.config.motion_limits if limits is None else limits,
-                             planner.compiled)
-        extra = ok_figures(job, marks, motion, handover, shares)
+        p.marks.append(time.perf_counter())
+        limits = p.settings.motion.joint_limits                 # the limits motion_for_plan timed it under
+        shares = peak_shares(p.motion.trajectory, p.planner.robot.config.motion_limits if limits is None else limits,
+                             p.planner.compiled)
+        extra = ok_figures(p.job, p.marks, p.motion, p.handover, shares)
         if self._debug:
-            self.get_logger().debug(f"path {job.seq}: robot state, plan, motion, publish, confirmation "
+            self.get_logger().debug(f"path {p.job.seq}: robot state, plan, motion, publish, confirmation "
                                     f"{extra['time_split_ms']} ms; {extra['trajectory_points_sent']} points sent, "
                                     f"taking over at {extra[protocol.TAKES_OVER_AT]}")
-        self._report(job, protocol.Outcome.OK, motion.message, plan, extra=extra)
-        self.pub_markers.publish(plan_markers(self.robot, plan, self.map.delta, settings.frame_id,
+        self._report(p.job, protocol.Outcome.OK, p.motion.message, p.plan, extra=extra)
+        self.pub_markers.publish(plan_markers(self.robot, p.plan, self.map.delta, p.settings.frame_id,
                                               self.get_clock().now().to_msg()))
 
     def _plan_motion(self, planner: RedundancyPlanner, poses, now: RobotState, settings: PlannerNodeSettings,
@@ -326,9 +312,9 @@ class PlannerNode(Node):
         The counts let a client tell that the planner hears its path publisher, which its own view of
         the planner's subscription does not prove (DDS discovery is not symmetric in time).
         """
-        with self._cond:
-            state = "planning" if self._busy or self._pending else "idle"
-            values = {"state": state, "paths_received": self._sequence, "paths_answered": self._answered,
+        with self.turns.lock:
+            state = "planning" if self.turns.planning else "idle"
+            values = {"state": state, "paths_received": self.turns.received, "paths_answered": self.turns.answered,
                       "variant": self.planner.settings.variant}
         values.update({"path_publishers": self.sub_path.get_publisher_count(),
                        "joint_states_publishers": self.link.sub_joints.get_publisher_count(),
@@ -357,15 +343,12 @@ class PlannerNode(Node):
                                    f"F = {plan.objective:.4f}; {message}")
         else:
             self.get_logger().error(f"path {job.seq} refused: {message}")
-        with self._cond:
-            self._answered += 1
+        with self.turns.lock:
+            self.turns.answered += 1
         self.diagnostics.report(protocol.PATH_STATUS, outcome.level, message, values)
 
     def destroy_node(self):
-        with self._cond:
-            self._running = False
-            self._cond.notify()
-        self._worker.join(timeout=2.0)
+        self.turns.stop()
         return super().destroy_node()
 
 
