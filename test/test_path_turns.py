@@ -22,13 +22,18 @@ class Node:
 
     def __init__(self, idle_period=10.0, refuse=(), crash=()):
         self.log, self.refuse, self.crash = [], set(refuse), set(crash)
+        self.ready = True                         # a path could start without waiting
+        self.failing_report = False               # reporting an error fails too
+        self.start_gate = threading.Event()       # a start waits for it
+        self.start_gate.set()
         self.in_hand = 0                          # steps running now (must never exceed 1)
         self.overlap = False
         self.hold = threading.Event()
         self.hold.set()
         self.finished = threading.Event()
         self._idle_period = idle_period
-        self.turns = PathTurns(Steps(snapshot=lambda: "context", start=self.start, finish=self.finish,
+        self.turns = PathTurns(Steps(ready=lambda: self.ready, snapshot=lambda: "context", start=self.start,
+                                     finish=self.finish,
                                      supersede=self.supersede, idle=self.idle, failed=self.failed,
                                      idle_period=lambda: self._idle_period))
 
@@ -41,6 +46,7 @@ class Node:
         try:
             assert context == "context"
             self.log.append(("start", job.seq, threading.current_thread().name))
+            self.start_gate.wait(5.0)
             if job.seq in self.crash:
                 raise RuntimeError("boom")
             if job.seq in self.refuse:
@@ -70,6 +76,8 @@ class Node:
 
     def failed(self, job, exc):
         self.log.append(("failed", None if job is None else job.seq, str(exc)))
+        if self.failing_report:
+            raise OSError("the diagnostics publisher is gone")
 
 
 def wait_for(predicate, timeout=5.0):
@@ -158,5 +166,36 @@ def test_stop_finishes_a_started_path_first():
     stopper = threading.Thread(target=node.turns.stop, kwargs={"timeout": 5.0})
     stopper.start()
     node.hold.set()
+    stopper.join(6.0)
+    assert [e[:2] for e in node.log] == [("start", 1), ("finish", 1)]
+
+
+def test_a_path_that_would_wait_is_started_by_the_worker_not_where_it_is_received(node):
+    node.ready = False                         # e.g. no fresh joint state at hand: the receiving thread must not wait
+    node.turns.receive(b"1")
+    wait_for(lambda: steps_of(node, "finish"))
+    assert node.log == [("start", 1, "prrr_planner_worker"), ("finish", 1, "prrr_planner_worker")]
+
+
+def test_when_reporting_a_failure_fails_too_the_turn_still_ends(node, capsys):
+    node.crash, node.failing_report = {1}, True
+    node.turns.receive(b"1")                   # nothing escapes into the receiving thread
+    node.turns.receive(b"2")
+    wait_for(lambda: steps_of(node, "finish"))
+    assert [e[:2] for e in node.log] == [("start", 1), ("failed", 1), ("start", 2), ("finish", 2)]
+    assert "reporting it failed: OSError" in capsys.readouterr().err
+
+
+def test_stop_during_a_start_on_the_receiving_thread_still_finishes_that_path():
+    node = Node()
+    node.start_gate.clear()
+    receiver = threading.Thread(target=node.turns.receive, args=(b"1",))
+    receiver.start()
+    wait_for(lambda: node.in_hand == 1)
+    stopper = threading.Thread(target=node.turns.stop, kwargs={"timeout": 5.0})
+    stopper.start()
+    time.sleep(0.02)                           # the worker has seen the stop before the start ends
+    node.start_gate.set()
+    receiver.join(5.0)
     stopper.join(6.0)
     assert [e[:2] for e in node.log] == [("start", 1), ("finish", 1)]

@@ -178,6 +178,11 @@ class JointStateInbox:
                 entries.reverse()
         return [r for r in map(self._decode, entries) if r is not None]
 
+    def fresh(self, max_age: float) -> bool:
+        """Whether a joint state received in the last ``max_age`` s is at hand already (taken: no wait)."""
+        with self.cond:
+            return self._fresh(max_age)
+
     def _fresh(self, max_age: float) -> bool:
         return bool(self._entries) and self._clock() - self._entries[-1].received_ns <= max_age * 1e9
 

@@ -11,6 +11,7 @@ comes, the worker does the idle work (joint states taken ahead, the execution wa
 
 from __future__ import annotations
 
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -32,9 +33,12 @@ class Steps:
 
     Attributes
     ----------
+    ready : () -> bool: whether a path can start at once, without waiting for anything (else the worker
+        starts it: the receiving thread must not block).
     snapshot : () -> context: what a path is planned with (planner and settings), taken under the lock so
         that a change between paths never lands during one.
-    start : (job, context) -> started or None: up to the trajectory published; None once answered (refused).
+    start : (job, context) -> started (with its ``job``) or None: up to the trajectory published; None once
+        answered (refused).
     finish : (started) -> None: confirmation and the one outcome.
     supersede : (older jobs, newest seq) -> None: their outcomes.
     idle : () -> None: the work while no path comes.
@@ -42,6 +46,7 @@ class Steps:
     idle_period : () -> s: how long the worker waits for a path before the idle work.
     """
 
+    ready: Callable
     snapshot: Callable
     start: Callable
     finish: Callable
@@ -73,11 +78,12 @@ class PathTurns:
         return self._busy or bool(self._pending)
 
     def receive(self, data: bytes) -> None:
-        """A path received: started here if nothing is in hand, else queued for the worker."""
+        """A path received: started here if nothing is in hand and it need not wait, else queued for the worker."""
+        ready = self.steps.ready()
         with self.lock:
             self.received += 1
             job = PathJob(self.received, data, time.perf_counter())
-            if self._busy or self._pending or self._idle_work:
+            if self._busy or self._pending or self._idle_work or not (ready and self._running):
                 self._pending.append(job)
                 self.lock.notify()
                 return
@@ -87,11 +93,12 @@ class PathTurns:
         try:
             started = self.steps.start(job, context)
         except Exception as exc:                 # never let one path take the node down
-            self.steps.failed(job, exc)
-        with self.lock:
-            self._busy = started is not None     # else answered already: the turn is over
-            self._started = started
-            self.lock.notify()
+            self._failed(job, exc)
+        finally:                                 # whatever happened, the turn goes on (or ends) here
+            with self.lock:
+                self._busy = started is not None     # else answered already: the turn is over
+                self._started = started
+                self.lock.notify()
 
     def stop(self, timeout: float = 2.0) -> None:
         """End the worker after what it has in hand (a started path is still finished)."""
@@ -107,11 +114,13 @@ class PathTurns:
                 started, self._started = self._started, None
                 return started, [], None
             if not self._running:
-                return None
-            if self._pending and not self._busy:
+                if not self._busy:              # else a path being started: it comes here to be finished
+                    return None
+            elif self._pending and not self._busy:
                 batch, self._pending, self._busy = self._pending, [], True
                 return None, batch, self.steps.snapshot()
-            if not self.lock.wait(timeout=self.steps.idle_period()) and not (self._busy or self._pending):
+            if (not self.lock.wait(timeout=self.steps.idle_period()) and self._running
+                    and not (self._busy or self._pending)):
                 self._idle_work = True
                 return None, [], None
 
@@ -137,7 +146,14 @@ class PathTurns:
                 else:
                     self.steps.idle()
             except Exception as exc:             # never let one path take the node down
-                self.steps.failed(job, exc)
+                self._failed(job, exc)
             finally:
                 with self.lock:
                     self._busy = self._idle_work = False
+
+    def _failed(self, job: PathJob | None, exc: Exception) -> None:
+        try:
+            self.steps.failed(job, exc)
+        except Exception as inner:               # not even reported: one line where it can still go
+            print(f"prrr_planner: path {getattr(job, 'seq', '-')}: {type(exc).__name__}: {exc}; reporting it failed: "
+                  f"{type(inner).__name__}: {inner}", file=sys.stderr)

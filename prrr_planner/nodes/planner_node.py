@@ -115,7 +115,8 @@ class PlannerNode(Node):
         self.pub_markers = self.create_publisher(MarkerArray, "~/markers", LATCHED)
         self.sub_path = self.create_subscription(Path, "~/path", self._on_path, PATHS, raw=True)
 
-        self.turns = PathTurns(Steps(snapshot=lambda: (self.planner, self.settings),
+        self.turns = PathTurns(Steps(ready=lambda: self.link.ready(self.settings),
+                                     snapshot=lambda: (self.planner, self.settings),
                                      start=lambda job, context: self._start(job, *context), finish=self._finish,
                                      supersede=self._supersede, idle=self._idle, failed=self._failed,
                                      idle_period=lambda: WATCH_PERIOD_S if self.link.watch.active else IDLE_REFRESH_S))
@@ -234,7 +235,8 @@ class PlannerNode(Node):
         try:
             reason = self.link.confirm(p.job.seq, p.handover, p.settings)
         except (MessageError, StateUnknown) as exc:
-            reason = str(exc)
+            self._report(p.job, protocol.Outcome.ERROR, str(exc), None)
+            return
         if reason is not None:
             self._report(p.job, protocol.Outcome.ERROR, reason, p.plan)
             return
@@ -248,8 +250,12 @@ class PlannerNode(Node):
                                     f"{extra['time_split_ms']} ms; {extra['trajectory_points_sent']} points sent, "
                                     f"taking over at {extra[protocol.TAKES_OVER_AT]}")
         self._report(p.job, protocol.Outcome.OK, p.motion.message, p.plan, extra=extra)
-        self.pub_markers.publish(plan_markers(self.robot, p.plan, self.map.delta, p.settings.frame_id,
-                                              self.get_clock().now().to_msg()))
+        try:                                     # answered: a failing picture must not answer it again
+            self.pub_markers.publish(plan_markers(self.robot, p.plan, self.map.delta, p.settings.frame_id,
+                                                  self.get_clock().now().to_msg()))
+        except Exception as exc:
+            self.get_logger().warning(f"path {p.job.seq}: markers not published: {type(exc).__name__}: {exc}",
+                                      throttle_duration_sec=10.0)
 
     def _plan_motion(self, planner: RedundancyPlanner, poses, now: RobotState, settings: PlannerNodeSettings,
                      marks: list) -> tuple[Plan, Motion, HandOver]:

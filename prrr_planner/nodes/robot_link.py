@@ -102,6 +102,10 @@ class RobotLink:
         readings[-1] = JointReading(newest.stamp_ns, newest.positions, newest.velocities, self.last_pose())
         return readings
 
+    def ready(self, settings: PlannerNodeSettings) -> bool:
+        """Whether :meth:`robot_now` can answer without waiting: the robot followed, a fresh joint state at hand."""
+        return self.tracker.timeline is not None and self.inbox.fresh(settings.max_state_age)
+
     def robot_now(self, settings: PlannerNodeSettings) -> RobotState:
         """Where the robot is now, on the commanded timeline checked by the newest joint states (StateUnknown).
 
