@@ -155,7 +155,6 @@ def use_compiled(requested: bool | None = True) -> bool:
     return False
 
 
-
 def array_or_record(build):
     """A function ``as_record(x)`` for kernels: ``build(x)`` if ``x`` is an array, else ``x`` itself.
 

@@ -29,7 +29,7 @@ class PathJob:
 
 @dataclass(frozen=True)
 class Steps:
-    """What the node does with a path, in turns (each called with the :class:`PathTurns` lock not held).
+    """What the node does with a path, in turns (``snapshot`` and ``idle_period`` under the lock, the rest not).
 
     Attributes
     ----------
@@ -134,7 +134,7 @@ class PathTurns:
             job = None
             try:
                 if started is not None:
-                    job = getattr(started, "job", None)
+                    job = started.job
                     self.steps.finish(started)
                 elif batch:
                     job = batch[-1]
