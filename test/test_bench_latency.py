@@ -81,3 +81,13 @@ def test_bench_idle_reads_each_process_s_own_cpu_time():
         resting.kill()
     assert wall >= 0.5
     assert spent["busy"] > 0.1 and spent["resting"] < spent["busy"] / 5
+
+
+def test_node_code_names_the_checkout_the_node_processes_import(tmp_path, monkeypatch):
+    # python -m runs the current directory's prrr_planner first: a benchmark must say which code it timed.
+    from prrr_planner.nodes.client import node_code
+    other = tmp_path / "prrr_planner"
+    other.mkdir()
+    (other / "__init__.py").write_text("")
+    monkeypatch.chdir(tmp_path)
+    assert node_code() == str(other)

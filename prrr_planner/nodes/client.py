@@ -45,6 +45,17 @@ def ros_environment(domain_id: int | None = None) -> dict:
     return env
 
 
+def node_code() -> str:
+    """Where the processes of :func:`start_node` import ``prrr_planner`` from (its directory).
+
+    ``python -m`` puts the current directory first on ``sys.path``, before ``PYTHONPATH``: started from
+    another checkout, the nodes run that checkout's code, not the caller's. Benchmarks print this.
+    """
+    cmd = [sys.executable, "-c", "import os, prrr_planner; print(os.path.dirname(prrr_planner.__file__))"]
+    out = subprocess.run(cmd, env=ros_environment(), capture_output=True, text=True, timeout=60)
+    return out.stdout.strip() or f"(not importable: {out.stderr.strip().splitlines()[-1:]})"
+
+
 def start_node(module: str, *ros_args: str, domain_id: int | None = None, log=None) -> subprocess.Popen:
     """Start the node ``module`` (:mod:`prrr_planner.nodes.start`) with ``--ros-args`` as a separate process."""
     cmd = [sys.executable, "-m", "prrr_planner.nodes.start", module]

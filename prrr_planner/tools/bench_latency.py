@@ -40,7 +40,7 @@ from trajectory_msgs.msg import JointTrajectory
 from prrr_planner.core.maps.map_file import load_map
 from prrr_planner.core.maps.path_cover import PathCoverer
 from prrr_planner.nodes.cdr import encode_path
-from prrr_planner.nodes.client import start_node, stop
+from prrr_planner.nodes.client import node_code, start_node, stop
 from prrr_planner.nodes.common import PATHS, TRAJECTORIES
 from prrr_planner.resources import default_map, default_robot_yaml
 from prrr_planner.tools import echo_node
@@ -273,6 +273,7 @@ def report(res: dict, outcomes: list[dict], args) -> dict:
     pick = {ns: np.array([t.pickup_ms for t in trips]) for ns, trips in res["trips"].items()}
     print(f"{args.rounds} rounds x {args.trips} round trips, r = {args.redundancy}, {args.points}-pose circles "
           f"(radius {args.radius} m), controller running, gap {args.gap * 1e3:g} ms, load {os.getloadavg()[0]:.2f}")
+    print(f"the nodes' code: {node_code()}")
     for ns, label in ((PLANNER, "planner + controller"), (FLOOR, "floor (echo node)   ")):
         if len(lat[ns]) or res["lost"][ns]:
             print(f"{label} p50 / p95 / p99: {percentiles(lat[ns])}; {res['lost'][ns]} lost; client pickup "
