@@ -161,8 +161,9 @@ def array_or_record(build):
     Python hands constants to a kernel as one float64 array, because numba types an array argument
     in well under a microsecond and a nested named tuple in about ten on every call; the kernels read
     them as a named record, built by ``build`` (a compiled function of the array). A kernel that
-    may be called from Python begins with ``rec = as_record(arg)``, so it takes either form: the
-    array from Python, the record from another kernel (then the call compiles to nothing).
+    reads them begins with ``rec = as_record(arg)``, so it takes either form: the array from Python,
+    the record from another kernel (then the call compiles to nothing). A kernel that calls another
+    kernel which Python calls too hands it the array it got, so that each is compiled once.
     """
     def as_record(x):
         return x if isinstance(x, tuple) else build(x)
@@ -171,7 +172,7 @@ def array_or_record(build):
         from numba import types
         from numba.extending import overload
 
-        @overload(as_record, inline="always")
+        @overload(as_record)
         def _as_record(x):
             if isinstance(x, types.Array):
                 return lambda x: build(x)

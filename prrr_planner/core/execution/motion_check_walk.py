@@ -79,10 +79,9 @@ def _check_chunk(times, positions, velocities, accelerations, degree, wp, first,
     det A sign reference, whether it is known): the lowest refusal code any sample has, at the first
     sample with it, as the reference reports the first check that fails anywhere in the chunk.
     """
-    geo = as_geometry(geometry)
     count = _chunk_size(times.shape[0], first, rules)[1]
     best, at, best_value, best_joint, lowest, ref, ref_known = chunk_samples(
-        times, positions, velocities, accelerations, degree, wp, first, 0, count, geo, rules, ref, ref_known, dex)
+        times, positions, velocities, accelerations, degree, wp, first, 0, count, geometry, rules, ref, ref_known, dex)
     return best, at, best_value, best_joint, lowest, count, ref, ref_known
 
 
@@ -108,12 +107,11 @@ def _check_chunks(times, positions, velocities, accelerations, degree, wp, geome
     Returns (the first chunk's Refusal, or code _NONE with the lowest dexterity and the samples of all;
     the det A sign reference).
     """
-    geo = as_geometry(geometry)
     T = times.shape[0]
     lowest, samples, first, ref, ref_known = np.inf, 0, 0, np.nan, False
     while first < T - 1:
         code, at, value, joint, chunk_min, count, ref, ref_known = _check_chunk(
-            times, positions, velocities, accelerations, degree, wp, first, geo, rules, ref, ref_known, dex)
+            times, positions, velocities, accelerations, degree, wp, first, geometry, rules, ref, ref_known, dex)
         samples += count
         out = chunk_refusal(times, first, code, at, value, joint, ref, ref_known, rules, samples)
         if out.code != _NONE:
@@ -145,13 +143,12 @@ def bisect_rest(times, positions, velocities, accelerations, degree, wp, geometr
 @jit(nogil=True)
 def _check_kernel(times, positions, velocities, accelerations, degree, wp, geometry, rules):
     """:func:`check_motion`'s loop over chunks and :func:`_check_segments`, one sample at a time: a Refusal."""
-    geo = as_geometry(geometry)
     T = times.shape[0]
     dex = np.empty((T - 1) * rules.substeps + 1)
-    out, ref = _check_chunks(times, positions, velocities, accelerations, degree, wp, geo, rules, dex)
+    out, ref = _check_chunks(times, positions, velocities, accelerations, degree, wp, geometry, rules, dex)
     if out.code != _NONE:
         return out
-    return bisect_rest(times, positions, velocities, accelerations, degree, wp, geo, rules, dex, ref, out.lowest,
+    return bisect_rest(times, positions, velocities, accelerations, degree, wp, geometry, rules, dex, ref, out.lowest,
                        out.samples)
 
 

@@ -50,7 +50,7 @@ def ends_kernel(a, b, geometry, floor):
     The side is ±1 where the criterion at a is > 0 on that side of det A, else 0.
     """
     geo = as_geometry(geometry)
-    side = singularity_side(a[0], a[1], a[2], (a[3], a[4], a[5]), geo)
+    side = singularity_side(a[0], a[1], a[2], (a[3], a[4], a[5]), geometry)
     fa = _criterion(a[0], a[1], a[2], (a[3], a[4], a[5]), geo, side)
     fb = _criterion(b[0], b[1], b[2], (b[3], b[4], b[5]), geo, side)
     return side, fa >= floor and fa > 0.0, fb >= floor and fb > 0.0

@@ -137,7 +137,6 @@ def stop_along_kernel(times, P, V, A, t0, q0, v0, a0, pose0, vmax, amax, jmax, s
     Returns (outcome, D, times, q, v, a, poses): OK, NONE (no D up to 8 s, or a pose does not converge)
     or NUMPY (a first D that is not finite: the numpy form raises as it always did).
     """
-    geo = as_geometry(geometry)
     top = 0.0
     for j in range(6):
         top = _max_step(top, abs(v0[j]) / amax[j], j == 0)
@@ -159,7 +158,7 @@ def stop_along_kernel(times, P, V, A, t0, q0, v0, a0, pose0, vmax, amax, jmax, s
     guess = np.empty((len(ts), 3))
     for k in range(len(ts)):
         guess[k, 0], guess[k, 1], guess[k, 2] = pose0[0], pose0[1], pose0[2]
-    poses, converged = poses_by_fk(q, guess, geo)
+    poses, converged = poses_by_fk(q, guess, geometry)
     if not converged.all():
         return NONE, D, ts, q, v, a, poses
     poses[0, 0], poses[0, 1], poses[0, 2] = pose0[0], pose0[1], pose0[2]
@@ -254,7 +253,6 @@ def stop_quintic_kernel(q0, v0, a0, pose0, vmax, amax, jmax, bisections, geometr
 
     outcome OK, NONE (no stop within the limits: D would pass 60 s) or NOT_ASSEMBLED.
     """
-    geo = as_geometry(geometry)
     hi = 1e-3                                      # Python's max(1e-3, a, b): a NaN never wins
     x, y = 0.0, 0.0
     for j in range(6):
@@ -279,7 +277,7 @@ def stop_quintic_kernel(q0, v0, a0, pose0, vmax, amax, jmax, bisections, geometr
     q1 = _quintic_end(hi, q0, v0, a0)
     guess = np.empty((1, 3))
     guess[0, 0], guess[0, 1], guess[0, 2] = pose0[0], pose0[1], pose0[2]
-    poses, converged = poses_by_fk(q1.reshape(1, 6), guess, geo)
+    poses, converged = poses_by_fk(q1.reshape(1, 6), guess, geometry)
     pose[:] = poses[0]
     return (OK if converged[0] else NOT_ASSEMBLED), hi, q1, pose
 

@@ -20,7 +20,6 @@ import math
 import numpy as np
 
 from ..jit import jit
-from ..kinematics.geometry import as_geometry
 from . import side_thread
 from .motion_check_compiled import _assemble_kernel
 from .timing_compiled import refined_timing
@@ -154,7 +153,6 @@ def inserted_poses(q, out, missing, first_pose, geometry):
     Each run of consecutive inserted waypoints by forward kinematics from the known pose before it (the
     path's first pose for a run at the start); rows of a run after one that does not converge stay NaN.
     """
-    geo = as_geometry(geometry)
     i, n = 0, len(missing)
     while i < n:
         j = i
@@ -162,7 +160,7 @@ def inserted_poses(q, out, missing, first_pose, geometry):
             j += 1
         a, b = missing[i], missing[j]
         x0 = out[a - 1] if a > 0 else first_pose
-        _assemble_kernel(q[a:b + 1], x0[0], x0[1], x0[2], geo, out[a:b + 1])
+        _assemble_kernel(q[a:b + 1], x0[0], x0[1], x0[2], geometry, out[a:b + 1])
         i = j + 1
 
 

@@ -15,7 +15,6 @@ import numpy as np
 
 from ..jit import jit
 from ..kinematics.compiled import inverse_kinematics_rows, wrap_angle
-from ..kinematics.geometry import as_geometry
 
 OK, UNREACHABLE, OFF_START, OUTSIDE = 0, 1, 2, 3
 START_TOLERANCE = 1e-6        # m and rad: the first waypoint against the start joints
@@ -70,10 +69,9 @@ def waypoint_positions(poses, lams, geometry, start, lower, upper):
     OK, UNREACHABLE (``waypoint`` is the first), OFF_START (the first waypoint is ``off`` from ``start``),
     OUTSIDE (``waypoint`` holds the first joint outside its limits).
     """
-    geo = as_geometry(geometry)
     n = poses.shape[0]
     out = np.empty((n, 6))
-    theta, ok = inverse_kinematics_rows(poses, lams, geo)
+    theta, ok = inverse_kinematics_rows(poses, lams, geometry)
     for k in range(n):
         if not ok[k]:
             return out, UNREACHABLE, k, 0.0

@@ -108,13 +108,13 @@ def warm_up_geometry() -> np.ndarray:
                                     2e-12, FK_MAX_ITERATIONS))
 
 
-@jit(inline=True)
+@jit
 def _chain_from(a, o):
     return ChainConstants(a[o], a[o + 1], a[o + 2], a[o + 3], a[o + 4], a[o + 5], a[o + 6], a[o + 7], a[o + 8],
                           a[o + 9], a[o + 10], a[o + 11], a[o + 12], a[o + 13])
 
 
-@jit(inline=True)
+@jit
 def _record_from(a):
     """The :class:`KernelGeometry` of an array of :func:`kernel_geometry` (the same float64 values)."""
     o = 3 * _CHAIN_SIZE
