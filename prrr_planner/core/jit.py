@@ -163,7 +163,8 @@ def array_or_record(build):
     them as a named record, built by ``build`` (a compiled function of the array). A kernel that
     reads them begins with ``rec = as_record(arg)``, so it takes either form: the array from Python,
     the record from another kernel (then the call compiles to nothing). A kernel that calls another
-    kernel which Python calls too hands it the array it got, so that each is compiled once.
+    kernel which Python calls too hands it the array it got, so that each is compiled once; kernels
+    that only other kernels call (the criterion per FE, the bisection) take the record as it is.
     """
     def as_record(x):
         return x if isinstance(x, tuple) else build(x)

@@ -153,9 +153,8 @@ def _check_kernel(times, positions, velocities, accelerations, degree, wp, geome
 
 
 @jit
-def _bisect(times, positions, velocities, accelerations, degree, wp, geometry, rules, dex, ref):
+def _bisect(times, positions, velocities, accelerations, degree, wp, geo, rules, dex, ref):
     """The reference's ``_bisect``: check the midpoints of the unproven intervals round by round (a Refusal)."""
-    geo = as_geometry(geometry)
     rows = np.empty((dex.shape[0] - 1, 6))
     count = first_intervals(times, dex, rules.substeps, rules.min_dexterity, rows)
     lowest, samples, chunk = np.inf, 0, rules.chunk_samples

@@ -162,13 +162,12 @@ def violation(d2, lam, ch):
 
 
 @jit
-def objective(lam, pt, geometry, side):
+def objective(lam, pt, geo, side):
     """Penalised criterion for λ (3-tuple) at one point: f = 1/κ(J_h) if feasible, else -violation.
 
     ``pt`` = the point's (P_x, P_y, (Rp)_x, (Rp)_y) per chain (3 4-tuples, see :func:`platform_joint`);
     with ``side`` = ±1 a feasible point whose det M does not have that sign scores -(f + min_penalty).
     """
-    geo = as_geometry(geometry)
     ch = geo.chains
     s0 = chain_state(pt[0][0], pt[0][1], lam[0], ch[0], geo.min_d2, geo.negative_mode)
     s1 = chain_state(pt[1][0], pt[1][1], lam[1], ch[1], geo.min_d2, geo.negative_mode)
