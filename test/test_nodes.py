@@ -557,6 +557,27 @@ def test_controller_restart_and_a_dead_controller(domain_id, tmp_path):
     assert run.codes["planner"] == 0
 
 
+def test_a_stop_while_a_path_confirms_says_one_line_and_exits_0(domain_id, tmp_path):
+    """SIGTERM between the trajectory and its confirmation: the path's outcome in one line, no error, exit 0.
+
+    rclpy shuts the context down at once, so the outcome can go neither to /diagnostics nor to /rosout.
+    """
+    nodes = {"planner": ("planner_node", FAST + ["-p", "takeover_lead_ms:=1000.0"]),
+             "controller": ("controller_node", [])}
+    with running_nodes(nodes, domain_id=domain_id, namespace="stopping", log_dir=tmp_path) as run:
+        client = run.client
+        n_traj = len(client.inbox["trajectory"].messages)
+        seq = client.publish_path(circle((0.55, 0.45), 0.08, 60))
+        assert client.inbox["trajectory"].wait_for(lambda m: True, 30.0, since=n_traj) is not None
+        run.procs["planner"].send_signal(signal.SIGTERM)       # the confirmation takes the 1 s lead: in it
+        assert run.procs["planner"].wait(10) == 0
+        assert client.outcome(seq, timeout=0.5) is None         # nothing went out after the stop
+    log = run.log("planner")
+    after = log[log.index("ready:"):].splitlines()[1:]
+    assert len(after) == 1 and after[0].startswith("[WARN] [prrr_planner]: path 1: its outcome (ok: "), log
+    assert "error" not in log.lower() and "Traceback" not in log, log
+
+
 def test_help_prints_usage_without_joining_the_graph():
     for module, words in [("planner_node", ["takeover_lead_ms", "~/path", "joint_states"]),
                           ("controller_node", ["max_waypoints", "~/joint_trajectory", "robot_markers"])]:

@@ -103,6 +103,17 @@ def robot_id(node, value: str) -> str:
     return value or node.get_namespace().strip("/") or "prrr"
 
 
+class ShutDown(Exception):  # noqa: N818 - reads as the condition it reports
+    """The node's context is shut down (SIGINT, SIGTERM): nothing more goes out, not even to /rosout."""
+
+    GENERIC = "the node is shutting down"
+
+
+def shutdown_line(node, text: str) -> None:
+    """One warning on stderr once the context is shut down (the logger would add a failed /rosout line)."""
+    print(f"[WARN] [{node.get_name()}]: {text}", file=sys.stderr, flush=True)
+
+
 class Diagnostics:
     """Publishes this node's statuses on /diagnostics, named ``<fully qualified name>: <what>``."""
 
@@ -119,7 +130,9 @@ class Diagnostics:
         return status(self.name(what), level, message, values, self.hardware_id)
 
     def publish(self, statuses) -> None:
-        """Publish one DiagnosticArray holding ``statuses`` (from :meth:`status`)."""
+        """Publish one DiagnosticArray holding ``statuses`` (from :meth:`status`); :class:`ShutDown` once shut down."""
+        if not self.node.context.ok():
+            raise ShutDown(ShutDown.GENERIC)
         arr = DiagnosticArray(status=list(statuses))
         arr.header.stamp = self.node.get_clock().now().to_msg()
         self.publisher.publish(arr)

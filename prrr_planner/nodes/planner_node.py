@@ -53,9 +53,11 @@ from prrr_planner.nodes.common import (
     PATHS,
     Diagnostics,
     SetupWatch,
+    ShutDown,
     declare,
     help_text,
     robot_id,
+    shutdown_line,
     warm_up_kernels,
 )
 from prrr_planner.nodes.conversions import MessageError, poses_from_path_arrays
@@ -179,7 +181,19 @@ class PlannerNode(Node):
             self.link.watch.look()
 
     def _failed(self, job: PathJob | None, exc: Exception) -> None:
-        """An unexpected error of a step: the path's one outcome (error), or one log line of the idle work."""
+        """An unexpected error of a step: the path's one outcome (error), or one log line of the idle work.
+
+        Once the node is shut down (SIGINT, SIGTERM) nothing can be published: a path in hand gets one
+        line on stderr, which says what its outcome would have been where that is known.
+        """
+        if isinstance(exc, ShutDown) or not self.context.ok():
+            if job is None:
+                return
+            if isinstance(exc, ShutDown) and exc.args[0] != ShutDown.GENERIC:
+                shutdown_line(self, f"path {job.seq}: its outcome ({exc}) not published: the node is shutting down")
+            else:
+                shutdown_line(self, f"path {job.seq}: no outcome: the node shut down before it was answered")
+            return
         message = f"internal error {type(exc).__name__}: {exc}"
         if job is None:
             self.get_logger().error(f"watching the execution: {message}", throttle_duration_sec=10.0)
@@ -253,7 +267,9 @@ class PlannerNode(Node):
         try:                                     # answered: a failing picture must not answer it again
             self.pub_markers.publish(plan_markers(self.robot, p.plan, self.map.delta, p.settings.frame_id,
                                                   self.get_clock().now().to_msg()))
-        except Exception as exc:
+        except Exception as exc:                 # (after a shutdown: nothing to say, the outcome went out)
+            if not self.context.ok():
+                return
             self.get_logger().warning(f"path {p.job.seq}: markers not published: {type(exc).__name__}: {exc}",
                                       throttle_duration_sec=10.0)
 
@@ -298,6 +314,8 @@ class PlannerNode(Node):
 
     def _report_execution(self, seq: int, execution: protocol.Execution, message: str, stamp_key: str) -> None:
         """One finding of what the robot did with path ``seq``'s trajectory, on ``<node>: execution``."""
+        if not self.context.ok():               # nowhere to go; the path's own outcome says it once (_failed)
+            return
         values = {protocol.PATH_SEQ: seq, protocol.EXECUTION: execution.value, protocol.TRAJECTORY_STAMP: stamp_key}
         if execution.level != "ok":
             self.get_logger().warning(f"path {seq}: {execution.value}: {message}")
@@ -339,6 +357,8 @@ class PlannerNode(Node):
 
     def _report(self, job: PathJob, outcome: protocol.Outcome, message: str, plan: Plan | None, extra=None) -> None:
         """The one outcome of path ``job``: diagnostics and one log line."""
+        if not self.context.ok():                # neither the log line's /rosout copy nor the status can go out
+            raise ShutDown(f"{outcome.value}: {message}")
         values = job_values(job, outcome, "" if outcome is protocol.Outcome.OK else message)
         if plan is not None:
             values.update(plan_figures(plan))
