@@ -11,9 +11,34 @@ from prrr_planner.core.execution import side_thread
 
 def test_both_returns_in_order_and_runs_the_second_elsewhere():
     here = threading.get_ident()
-    first, second = side_thread.both(lambda: ("a", threading.get_ident()), lambda: ("b", threading.get_ident()))
-    assert first == ("a", here)
-    assert second[0] == "b" and second[1] != here
+    begun = threading.Event()
+
+    def first():                       # still running when the thread begins the second half
+        assert begun.wait(10.0)
+        return "a", threading.get_ident()
+
+    def second():
+        begun.set()
+        return "b", threading.get_ident()
+
+    a, b = side_thread.both(first, second)
+    assert a == ("a", here)
+    assert b[0] == "b" and b[1] != here
+
+
+def test_a_second_half_not_begun_when_the_first_is_done_runs_here():
+    side = side_thread._SideThread()
+    release = threading.Event()
+    side._work.put(side_thread._Half(lambda: release.wait(10.0)))     # the thread is held up elsewhere
+    here = threading.get_ident()
+    assert side.both(lambda: "a", threading.get_ident) == ("a", here)
+    with pytest.raises(ZeroDivisionError):                             # a failing half run here is raised here
+        side.both(lambda: None, lambda: 1 / 0)
+    release.set()
+    assert side._done.get(timeout=10.0) == (True, True)                # the hold-up's own result, nothing else
+    begun = threading.Event()
+    a, b = side.both(lambda: begun.wait(10.0) and "a", lambda: begun.set() or threading.get_ident())
+    assert a == "a" and b != here                                      # the skipped halves left no result behind
 
 
 def test_an_exception_of_either_half_is_raised_after_both_finished():

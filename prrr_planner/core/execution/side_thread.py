@@ -5,7 +5,9 @@ run at once on a machine with two cores: :func:`both` runs one on a long-lived d
 the caller runs the other, and returns both results. The work and its results are the same as one
 after the other (the halves are independent and combined in a fixed order), so this changes the
 wall time only. A call made while the thread is busy with another caller's work, or with
-``PRRR_SIDE_THREAD=0`` in the environment, runs both halves on the caller's thread.
+``PRRR_SIDE_THREAD=0`` in the environment, runs both halves on the caller's thread; so does one whose
+second half the thread has not begun by the time the first is done (on a loaded machine the thread
+may wait longer for a core than the half takes).
 """
 
 from __future__ import annotations
@@ -16,6 +18,20 @@ import threading
 from collections.abc import Callable
 
 _ENABLED = os.environ.get("PRRR_SIDE_THREAD", "1") != "0"
+
+
+class _Half:
+    """A second half handed to the thread; whichever thread claims it first runs it."""
+
+    __slots__ = ("fn", "claimed", "lock")
+
+    def __init__(self, fn: Callable[[], object]):
+        self.fn, self.claimed, self.lock = fn, False, threading.Lock()
+
+    def claim(self) -> bool:
+        with self.lock:
+            mine, self.claimed = not self.claimed, True
+        return mine
 
 
 class _SideThread:
@@ -30,21 +46,34 @@ class _SideThread:
 
     def _serve(self) -> None:
         while True:
-            fn = self._work.get()
+            half = self._work.get()
+            if not half.claim():              # the caller ran it itself: nothing to hand back
+                continue
             try:
-                self._done.put((True, fn()))
+                self._done.put((True, half.fn()))
             except BaseException as exc:      # handed to the caller, raised there
                 self._done.put((False, exc))
 
     def both(self, first: Callable[[], object], second: Callable[[], object]) -> tuple[object, object]:
-        self._work.put(second)
+        half = _Half(second)
+        self._work.put(half)
         try:
             a = first()
         finally:
-            ok, b = self._done.get()          # always collected, so the next call gets its own result
+            if half.claim():                  # not begun there: run it here rather than wait for the thread
+                ok, b = _outcome(second)
+            else:
+                ok, b = self._done.get()      # always collected, so the next call gets its own result
         if not ok:
             raise b
         return a, b
+
+
+def _outcome(fn: Callable[[], object]) -> tuple[bool, object]:
+    try:
+        return True, fn()
+    except Exception as exc:
+        return False, exc
 
 
 _side: _SideThread | None = None
