@@ -6,6 +6,7 @@ Each refusal is one line and exit code 2, never a traceback (nodes/spin.py).
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
 import subprocess
 import sys
@@ -221,9 +222,16 @@ def test_a_stop_while_starting_ends_cleanly(sig, twice, tmp_path, domain_id):
 
 
 def test_the_kernels_line_says_whether_they_were_compiled(tmp_path, domain_id):
-    """A fresh numba cache: the first start compiles, the second loads what the first cached."""
+    """A fresh numba cache: the first start compiles, the second loads what the first cached.
+
+    An old version's kernels beside them, unused for weeks, go at the first start, in one line.
+    """
     cache = tmp_path / "numba"
-    lines = []
+    stale = cache / ("core-" + "0" * 16)
+    stale.mkdir(parents=True)
+    (stale / "old.nbc").write_bytes(b"x" * 2_000_000)
+    os.utime(stale, (0, 0))
+    lines, texts = [], []
     for run in range(2):
         log_path = tmp_path / f"planner{run}.log"
         with log_path.open("w") as log:       # the planner warms up the kernels (the controller runs none)
@@ -233,9 +241,14 @@ def test_the_kernels_line_says_whether_they_were_compiled(tmp_path, domain_id):
             text = _wait_for(log_path, ["ready"], proc, timeout=240.0)
         finally:
             _stop(proc)
-        lines.append([line for line in text.splitlines() if "kernels" in line])
+        lines.append([line for line in text.splitlines() if "]: kernels " in line])
+        texts.append(text)
     assert len(lines[0]) == 1 and "kernels compiled in" in lines[0][0] and str(cache) in lines[0][0], lines
     assert len(lines[1]) == 1 and "kernels loaded from the cache in" in lines[1][0], lines
+    assert not stale.exists()
+    pruned = [line for line in "".join(texts).splitlines() if "]: removed " in line]
+    assert len(pruned) == 1 and "removed 1 kernel caches of other versions unused for 14 days (2 MB)" in pruned[0], \
+        texts[0]
 
 
 def test_a_second_node_with_the_same_name_is_reported_on_both_sides(tmp_path, domain_id):

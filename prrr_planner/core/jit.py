@@ -21,10 +21,15 @@ so importing the core never fails; the planner then uses the numpy reference (se
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
+import re
+import shutil
 import tempfile
+import time
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 
@@ -73,6 +78,58 @@ def sources_key(root: Path | None = None) -> str:
     for path in sorted(root.rglob("*.py")):
         digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
     return digest.hexdigest()[:16]
+
+
+CACHE_SUBDIR = re.compile(r"core-[0-9a-f]{16}")
+STALE_AFTER_DAYS = 14.0                       # a sources digest unused this long is removed from the cache
+
+
+@dataclass(frozen=True)
+class PrunedCaches:
+    """What :func:`prune_caches` removed: kernel caches of other sources digests, unused for a while."""
+
+    removed: int
+    bytes: int
+    stale_after_days: float
+
+
+def prune_caches(keep: str | None = None, root: str | None = None,
+                 stale_after_days: float = STALE_AFTER_DAYS) -> PrunedCaches:
+    """Mark ``keep`` (the kernels' cache of these sources) used; remove its siblings unused for a while.
+
+    Every edit or upgrade of the core gives a new subdirectory (``core-<digest>``, 20-50 MB), so without
+    this the cache grows by one per version for good. A subdirectory counts as used when a process
+    starts with it (its modification time is set then), so the caches of other checkouts or versions
+    in use keep theirs. Only names of that form are touched, never what else lives in ``root``.
+    Errors (another process removing the same directory, no permission) leave the rest as it is.
+
+    Parameters
+    ----------
+    keep, root : the kernels' cache directory and its parent (default: this process's, see the module
+        docstring); nothing is done without them.
+    stale_after_days : days without use after which a sibling is removed.
+    """
+    keep = KERNEL_CACHE_DIR if keep is None else keep
+    root = CACHE_DIR if root is None else root
+    if keep is None or root is None or not os.path.isdir(root):
+        return PrunedCaches(0, 0, stale_after_days)
+    if os.path.isdir(keep):
+        with contextlib.suppress(OSError):
+            os.utime(keep)
+    cutoff = time.time() - stale_after_days * 86400.0
+    removed, size = 0, 0
+    for entry in os.scandir(root):
+        if not (CACHE_SUBDIR.fullmatch(entry.name) and entry.is_dir(follow_symlinks=False)):
+            continue
+        try:
+            if os.path.abspath(entry.path) == os.path.abspath(keep) or entry.stat().st_mtime >= cutoff:
+                continue
+            bytes_here = sum(f.stat().st_size for f in Path(entry.path).rglob("*") if f.is_file())
+            shutil.rmtree(entry.path)
+        except OSError:
+            continue
+        removed, size = removed + 1, size + bytes_here
+    return PrunedCaches(removed, size, stale_after_days)
 
 
 CACHE_DIR = _choose_cache_dir()               # before numba reads its configuration

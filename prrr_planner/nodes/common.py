@@ -228,28 +228,35 @@ def _cache_files(directory: str) -> dict[str, tuple[int, int]]:
     return out
 
 
-def warm_up_kernels(logger, warm_up) -> None:
+def warm_up_kernels(logger, warm_up, kernel_dir: str | None = None, prune=None) -> None:
     """Run ``warm_up()`` (the core's kernel warm-up) and log, after the fact, whether it compiled.
 
     numba writes a kernel's index (``.nbi``) and code (``.nbc``) only when it compiled it, so files
     new or changed in the cache directory mean a compile; none mean every kernel came from the cache.
+    Only ``kernel_dir`` (these sources' subdirectory, ``jit.KERNEL_CACHE_DIR``) is looked at, if given.
+    ``prune()`` (``jit.prune_caches``) then removes the caches of old versions, in one line if any.
     """
     note = numba_cache_note()
     if note is None:
         return
     cache = os.environ.get("NUMBA_CACHE_DIR")
-    before = _cache_files(cache) if cache else {}
+    scanned = kernel_dir or cache
+    before = _cache_files(scanned) if scanned else {}
     t0 = time.perf_counter()
     warm_up()
     seconds = time.perf_counter() - t0
     if not cache:
         logger.info(f"kernels compiled in {seconds:.1f} s ({note})")
         return
-    written = sum(1 for path, stamp in _cache_files(cache).items() if before.get(path) != stamp)
+    written = sum(1 for path, stamp in _cache_files(scanned).items() if before.get(path) != stamp)
     if written:
         logger.info(f"kernels compiled in {seconds:.1f} s ({written} cache files written to {cache})")
     else:
         logger.info(f"kernels loaded from the cache in {seconds:.1f} s ({cache})")
+    pruned = prune() if prune is not None else None
+    if pruned is not None and pruned.removed:
+        logger.info(f"removed {pruned.removed} kernel caches of other versions unused for "
+                    f"{pruned.stale_after_days:g} days ({pruned.bytes / 1e6:.0f} MB) from {cache}")
 
 
 def help_text(executable: str, summary: str, table: dict[str, Param], topics: list[tuple[str, str, str]]) -> str:

@@ -40,6 +40,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
+from prrr_planner.core import jit
 from prrr_planner.core.execution.handover import HandOver
 from prrr_planner.core.execution.tracker import StateUnknown
 from prrr_planner.core.kinematics.robot import Robot
@@ -135,7 +136,7 @@ class PlannerNode(Node):
     # -- configuration ----------------------------------------------------------------------------
     def _warm_up(self) -> None:
         """Compile (or load from the cache) the kernels and run one plan, so the first path is as fast as the rest."""
-        warm_up_kernels(self.get_logger(), RedundancyPlanner.warm_up)
+        warm_up_kernels(self.get_logger(), RedundancyPlanner.warm_up, jit.KERNEL_CACHE_DIR, jit.prune_caches)
         start = RobotState.at_rest(self.robot)
         path = start.pose + np.array([[0.0, 0.0, 0.0], [0.01, 0.0, 0.0], [0.01, 0.01, 0.0]])
         motion_for_plan(self.planner, self.planner.plan(path, start), start, self.settings.motion)
