@@ -250,3 +250,23 @@ def test_the_verdict_waits_until_the_motions_part_then_tells_them_apart():
     tracker.roll_back(unanswered=True)
     assert tracker.unconfirmed_runs(JointReading(t, on_new, None))
     assert not tracker.unconfirmed_runs(JointReading(t, home, None))
+
+
+def test_a_check_swapped_during_a_verdict_does_not_mix_into_it(monkeypatch):
+    """A node may set ``tracker.check`` while a verdict runs (a parameter change): the verdict uses one check."""
+    import prrr_planner.core.execution.tracker as tracker_module
+    traj, start = fast_motion(0.5, 0.05), T0 + NS // 10
+    tracker = Tracker(ROBOT)
+    tracker.follow(still())
+    tracker.send(start, start, traj, forget_before_ns=T0)
+    loose = StateCheck(tolerance=10.0)                      # under it the robot agrees with both motions
+    inner = tracker_module.deviation
+
+    def swapping(*args):
+        tracker.check = loose                               # the change lands after the first comparison
+        return inner(*args)
+
+    monkeypatch.setattr(tracker_module, "deviation", swapping)
+    on_new = traj.sample(0.3).positions[0]
+    assert tracker.verdict(JointReading(start + 300 * MS, on_new, None)) is Verdict.TAKEN_OVER
+    assert tracker.check is loose

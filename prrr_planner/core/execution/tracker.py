@@ -100,9 +100,13 @@ class Tracker:
         """The timeline the robot follows since the last :meth:`follow` (None before the first)."""
         return self._timeline
 
-    def agrees(self, timeline: Timeline | None, reading: JointReading) -> bool:
-        """Whether ``reading`` lies on ``timeline`` within the check's tolerance (allowing for lag)."""
-        return timeline is not None and deviation(timeline, reading, self.check.lag_ns) <= self.check.tolerance
+    def agrees(self, timeline: Timeline | None, reading: JointReading, check: StateCheck | None = None) -> bool:
+        """Whether ``reading`` lies on ``timeline`` within the check's tolerance (allowing for lag).
+
+        ``check``: the one a caller read once for a whole decision (a node may swap ``self.check`` meanwhile).
+        """
+        check = self.check if check is None else check
+        return timeline is not None and deviation(timeline, reading, check.lag_ns) <= check.tolerance
 
     def follow(self, readings) -> Timeline:
         """The timeline the robot follows, checked against its recent joint states ``readings`` (oldest first).
@@ -116,21 +120,21 @@ class Tracker:
         StateUnknown
             The robot moves on a motion this tracker did not send, or its joint state does not assemble.
         """
-        reading = readings[-1]
+        reading, check = readings[-1], self.check
         for candidate in (self._timeline, self._unconfirmed):
-            if self.agrees(candidate, reading):
+            if self.agrees(candidate, reading, check):
                 self._timeline, self._unconfirmed = candidate, None
                 return candidate
-        evidence = rest_evidence(readings, self.check)
+        evidence = rest_evidence(readings, check)
         if evidence == "moving":
             raise StateUnknown("the robot is moving on a motion this planner did not send (its joint states differ "
                                "from the trajectories sent beyond state_tolerance); send the path again once it is "
                                "at rest")
         if evidence:
-            recent = [r for r in readings if reading.stamp_ns - r.stamp_ns <= self.check.rest_window_ns]
+            recent = [r for r in readings if reading.stamp_ns - r.stamp_ns <= check.rest_window_ns]
             span_ms = (reading.stamp_ns - recent[0].stamp_ns) / 1e6
             raise RestNotYetKnown(f"not enough joint states yet to tell that the robot is at rest (it takes "
-                                  f"{self.check.rest_window_ns / 1e9:g} s of them; {len(recent)} over "
+                                  f"{check.rest_window_ns / 1e9:g} s of them; {len(recent)} over "
                                   f"{span_ms:.0f} ms)")
         pos = reading.positions
         pose = self._assemble(pos, self._hold_pose if reading.pose is None else reading.pose)
@@ -195,13 +199,13 @@ class Tracker:
         ``refused`` it or its end has passed: until then it may still arrive late and run (a controller
         enters a late trajectory mid-way).
         """
-        sent = self._pending()
-        if reading.stamp_ns < sent.takeover_ns + self.check.lag_ns:
+        sent, check = self._pending(), self.check
+        if reading.stamp_ns < sent.takeover_ns + check.lag_ns:
             return None
-        new, old = self.agrees(self._timeline, reading), self.agrees(sent.before, reading)
+        new, old = self.agrees(self._timeline, reading, check), self.agrees(sent.before, reading, check)
         if new and not old:
             return Verdict.TAKEN_OVER
-        end = sent.end_ns + self.check.lag_ns
+        end = sent.end_ns + check.lag_ns
         if old and not new:
             return Verdict.NOT_EXECUTED if refused or reading.stamp_ns >= end else None
         if not new:
