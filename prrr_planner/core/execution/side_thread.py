@@ -21,25 +21,38 @@ _ENABLED = os.environ.get("PRRR_SIDE_THREAD", "1") != "0"
 
 
 class _Half:
-    """A second half handed to the thread; whichever thread claims it first runs it."""
+    """A second half handed to the thread, with its own result; whichever thread claims it first runs it.
 
-    __slots__ = ("fn", "claimed", "lock")
+    Each call waits on its own half only, so a caller interrupted while it waits (Ctrl-C) leaves nothing
+    behind that a later call could take for its own result.
+    """
+
+    __slots__ = ("fn", "claimed", "lock", "done", "ok", "value")
 
     def __init__(self, fn: Callable[[], object]):
         self.fn, self.claimed, self.lock = fn, False, threading.Lock()
+        self.done = threading.Event()
+        self.ok, self.value = False, None
 
     def claim(self) -> bool:
         with self.lock:
             mine, self.claimed = not self.claimed, True
         return mine
 
+    def run(self) -> None:
+        try:
+            self.ok, self.value = True, self.fn()
+        except BaseException as exc:          # handed to the caller, raised there (after the first's, if any)
+            self.ok, self.value = False, exc
+        finally:
+            self.done.set()
+
 
 class _SideThread:
-    """One daemon thread that runs a function at a time and hands back its result (or its exception)."""
+    """One daemon thread that runs the second halves handed to it, one at a time."""
 
     def __init__(self):
         self._work: queue.SimpleQueue = queue.SimpleQueue()
-        self._done: queue.SimpleQueue = queue.SimpleQueue()
         self.lock = threading.Lock()          # one caller at a time owns the thread
         self._thread = threading.Thread(target=self._serve, name="prrr_side_thread", daemon=True)
         self._thread.start()
@@ -47,12 +60,8 @@ class _SideThread:
     def _serve(self) -> None:
         while True:
             half = self._work.get()
-            if not half.claim():              # the caller ran it itself: nothing to hand back
-                continue
-            try:
-                self._done.put((True, half.fn()))
-            except BaseException as exc:      # handed to the caller, raised there
-                self._done.put((False, exc))
+            if half.claim():                  # else the caller ran it itself
+                half.run()
 
     def both(self, first: Callable[[], object], second: Callable[[], object]) -> tuple[object, object]:
         half = _Half(second)
@@ -61,19 +70,12 @@ class _SideThread:
             a = first()
         finally:
             if half.claim():                  # not begun there: run it here rather than wait for the thread
-                ok, b = _outcome(second)
+                half.run()
             else:
-                ok, b = self._done.get()      # always collected, so the next call gets its own result
-        if not ok:
-            raise b
-        return a, b
-
-
-def _outcome(fn: Callable[[], object]) -> tuple[bool, object]:
-    try:
-        return True, fn()
-    except Exception as exc:
-        return False, exc
+                half.done.wait()
+        if not half.ok:
+            raise half.value
+        return a, half.value
 
 
 _side: _SideThread | None = None
