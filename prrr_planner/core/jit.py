@@ -26,6 +26,7 @@ import hashlib
 import os
 import re
 import shutil
+import stat
 import tempfile
 import time
 import warnings
@@ -97,11 +98,13 @@ def prune_caches(keep: str | None = None, root: str | None = None,
                  stale_after_days: float = STALE_AFTER_DAYS) -> PrunedCaches:
     """Mark ``keep`` (the kernels' cache of these sources) used; remove its siblings unused for a while.
 
-    Every edit or upgrade of the core gives a new subdirectory (``core-<digest>``, 20-50 MB), so without
+    Every edit or upgrade of the core gives a new subdirectory (``core-<digest>``, 10-50 MB), so without
     this the cache grows by one per version for good. A subdirectory counts as used when a process
-    starts with it (its modification time is set then), so the caches of other checkouts or versions
-    in use keep theirs. Only names of that form are touched, never what else lives in ``root``.
-    Errors (another process removing the same directory, no permission) leave the rest as it is.
+    imports the core with it (its modification time is set then, see :func:`mark_used`), so the caches
+    of other checkouts or versions started lately keep theirs. Only directories named so are touched
+    (never symbolic links, nor anything else in ``root``); errors (another process removing the same
+    directory, no permission) leave the rest as it is. A process running longer than the age with
+    another version's cache can lose it: it has its kernels in memory, but compiles again when restarted.
 
     Parameters
     ----------
@@ -111,20 +114,21 @@ def prune_caches(keep: str | None = None, root: str | None = None,
     """
     keep = KERNEL_CACHE_DIR if keep is None else keep
     root = CACHE_DIR if root is None else root
-    if keep is None or root is None or not os.path.isdir(root):
-        return PrunedCaches(0, 0, stale_after_days)
-    if os.path.isdir(keep):
-        with contextlib.suppress(OSError):
-            os.utime(keep)
-    cutoff = time.time() - stale_after_days * 86400.0
     removed, size = 0, 0
-    for entry in os.scandir(root):
-        if not (CACHE_SUBDIR.fullmatch(entry.name) and entry.is_dir(follow_symlinks=False)):
-            continue
+    if keep is None or root is None:
+        return PrunedCaches(removed, size, stale_after_days)
+    mark_used(keep)
+    cutoff = time.time() - stale_after_days * 86400.0
+    try:
+        entries = [e for e in os.scandir(root) if CACHE_SUBDIR.fullmatch(e.name)]
+    except OSError:
+        return PrunedCaches(removed, size, stale_after_days)
+    for entry in entries:
         try:
-            if os.path.abspath(entry.path) == os.path.abspath(keep) or entry.stat().st_mtime >= cutoff:
+            if (not entry.is_dir(follow_symlinks=False) or os.path.abspath(entry.path) == os.path.abspath(keep)
+                    or entry.stat(follow_symlinks=False).st_mtime >= cutoff):
                 continue
-            bytes_here = sum(f.stat().st_size for f in Path(entry.path).rglob("*") if f.is_file())
+            bytes_here = _regular_bytes(entry.path)
             shutil.rmtree(entry.path)
         except OSError:
             continue
@@ -132,10 +136,29 @@ def prune_caches(keep: str | None = None, root: str | None = None,
     return PrunedCaches(removed, size, stale_after_days)
 
 
+def mark_used(directory: str | None) -> None:
+    """Set ``directory``'s modification time to now (if it exists): its cache is in use."""
+    if directory is not None:
+        with contextlib.suppress(OSError):
+            os.utime(directory)
+
+
+def _regular_bytes(directory: str) -> int:
+    """Sizes of the regular files below ``directory`` (links not followed), bytes."""
+    total = 0
+    for top, _, files in os.walk(directory):
+        for name in files:
+            st = os.lstat(os.path.join(top, name))
+            if stat.S_ISREG(st.st_mode):
+                total += st.st_size
+    return total
+
+
 CACHE_DIR = _choose_cache_dir()               # before numba reads its configuration
 # Where numba writes: set on numba's configuration only, so that child processes inherit CACHE_DIR
 # (NUMBA_CACHE_DIR) itself and add the same subdirectory once.
 KERNEL_CACHE_DIR = None if CACHE_DIR is None else str(Path(CACHE_DIR) / f"core-{sources_key()}")
+mark_used(KERNEL_CACHE_DIR)                   # in use from now: a planner of another version keeps it
 
 try:
     import numba

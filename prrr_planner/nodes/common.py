@@ -22,7 +22,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from prrr_planner.nodes.cdr import header_stamp
 from prrr_planner.nodes.conversions import status
-from prrr_planner.nodes.protocol import stamp_key, status_name
+from prrr_planner.nodes.protocol import ShutDown, stamp_key, status_name
 
 # Commands and states: reliable, the last few.
 COMMANDS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -101,12 +101,6 @@ def stamp_key_of(data) -> str:
 def robot_id(node, value: str) -> str:
     """The robot's name in diagnostics: the parameter, else the namespace, else 'prrr'."""
     return value or node.get_namespace().strip("/") or "prrr"
-
-
-class ShutDown(Exception):  # noqa: N818 - reads as the condition it reports
-    """The node's context is shut down (SIGINT, SIGTERM): nothing more goes out, not even to /rosout."""
-
-    GENERIC = "the node is shutting down"
 
 
 def shutdown_line(node, text: str) -> None:
@@ -253,7 +247,11 @@ def warm_up_kernels(logger, warm_up, kernel_dir: str | None = None, prune=None) 
         logger.info(f"kernels compiled in {seconds:.1f} s ({written} cache files written to {cache})")
     else:
         logger.info(f"kernels loaded from the cache in {seconds:.1f} s ({cache})")
-    pruned = prune() if prune is not None else None
+    try:
+        pruned = prune() if prune is not None else None
+    except Exception as exc:                     # only tidying: the node starts all the same
+        logger.warning(f"old kernel caches not removed: {type(exc).__name__}: {exc}")
+        return
     if pruned is not None and pruned.removed:
         logger.info(f"removed {pruned.removed} kernel caches of other versions unused for "
                     f"{pruned.stale_after_days:g} days ({pruned.bytes / 1e6:.0f} MB) from {cache}")
