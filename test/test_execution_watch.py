@@ -17,7 +17,7 @@ from prrr_planner.core.kinematics.robot import Robot
 from prrr_planner.nodes.cdr import encode_joint_state
 from prrr_planner.nodes.execution_watch import LATE, ExecutionWatch, Watched
 from prrr_planner.nodes.joint_state_inbox import KEPT, KNOWN_NAMES, JointStateInbox
-from prrr_planner.nodes.protocol import Execution
+from prrr_planner.nodes.protocol import Execution, ShutDown
 
 ROBOT = Robot.from_yaml(ROBOT_YAML)
 NAMES = ROBOT.config.joint_names
@@ -319,3 +319,13 @@ def test_joint_name_orders_are_remembered_boundedly():
     assert len(readings) == 1 and inbox.foreign == 3 * KNOWN_NAMES
     np.testing.assert_array_equal(readings[0].positions, HOME)
     assert len(inbox._orders) <= KNOWN_NAMES
+
+
+def test_a_wait_for_joint_states_ends_at_once_when_the_node_stops():
+    running = [True]
+    inbox = JointStateInbox(NAMES, FakeClock(T0), lambda: None, running=lambda: running[0])
+    threading.Timer(0.05, lambda: running.__setitem__(0, False)).start()
+    t0 = time.monotonic()
+    with pytest.raises(ShutDown):
+        inbox.reading_at_or_after(T0, timeout=10.0)           # none come: it would wait the whole 10 s
+    assert time.monotonic() - t0 < 2.0

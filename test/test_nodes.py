@@ -557,10 +557,13 @@ def test_controller_restart_and_a_dead_controller(domain_id, tmp_path):
     assert run.codes["planner"] == 0
 
 
-def test_a_stop_while_a_path_confirms_says_one_line_and_exits_0(domain_id, tmp_path):
-    """SIGTERM between the trajectory and its confirmation: the path's outcome in one line, no error, exit 0.
+@pytest.mark.parametrize("controller_first", [False, True], ids=["planner", "controller-then-planner"])
+def test_a_stop_while_a_path_confirms_says_one_line_and_exits_0(controller_first, domain_id, tmp_path):
+    """SIGTERM between the trajectory and its confirmation: the path's fate in one line, no error, exit 0.
 
-    rclpy shuts the context down at once, so the outcome can go neither to /diagnostics nor to /rosout.
+    rclpy shuts the context down at once, so nothing goes to /diagnostics or /rosout any more; the wait
+    for joint states ends with the stop, not after the take-over and confirm_timeout_s (with the
+    controller stopped first, as ``ros2 launch`` on Ctrl-C signals both, none would come).
     """
     nodes = {"planner": ("planner_node", FAST + ["-p", "takeover_lead_ms:=1000.0"]),
              "controller": ("controller_node", [])}
@@ -569,12 +572,19 @@ def test_a_stop_while_a_path_confirms_says_one_line_and_exits_0(domain_id, tmp_p
         n_traj = len(client.inbox["trajectory"].messages)
         seq = client.publish_path(circle((0.55, 0.45), 0.08, 60))
         assert client.inbox["trajectory"].wait_for(lambda m: True, 30.0, since=n_traj) is not None
+        if controller_first:
+            run.procs["controller"].send_signal(signal.SIGTERM)
+            assert run.procs["controller"].wait(10) == 0
+        t0 = time.monotonic()
         run.procs["planner"].send_signal(signal.SIGTERM)       # the confirmation takes the 1 s lead: in it
         assert run.procs["planner"].wait(10) == 0
+        assert time.monotonic() - t0 < 1.9                     # not the 2 s the worker is given at the end
         assert client.outcome(seq, timeout=0.5) is None         # nothing went out after the stop
     log = run.log("planner")
     after = log[log.index("ready:"):].splitlines()[1:]
-    assert len(after) == 1 and after[0].startswith("[WARN] [prrr_planner]: path 1: its outcome (ok: "), log
+    fate = "its trajectory went to the controller, the joint states had not confirmed it yet"
+    assert len(after) == 1 and after[0].startswith(f"[WARN] [prrr_planner]: path 1: {fate}"), log
+    assert after[0].endswith("; not published: the node is shutting down"), log
     assert "error" not in log.lower() and "Traceback" not in log, log
 
 

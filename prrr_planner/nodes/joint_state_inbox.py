@@ -26,6 +26,7 @@ import numpy as np
 from prrr_planner.core.execution.tracker import JointReading
 from prrr_planner.nodes.cdr.joint_state import JointStateDecoder
 from prrr_planner.nodes.conversions import MessageError
+from prrr_planner.nodes.protocol import ShutDown
 
 KEPT = 128                    # joint states kept (1.28 s at 100 Hz; the subscription's depth too)
 OFFSET_SAMPLES = 32           # the clock offset is estimated over this many of the newest
@@ -51,12 +52,16 @@ class JointStateInbox:
     clock : the planner's ROS time, ns.
     take : returns the next message waiting in the subscription as (CDR bytes, arrival ns on the planner's
         clock), or None when none waits; None: messages come only through :meth:`put`.
+    running : whether the node still runs; a wait for joint states ends with :class:`~.protocol.ShutDown`
+        once it does not (none come after a shutdown). None: always.
     """
 
-    def __init__(self, joint_names, clock, take: Callable[[], tuple[bytes, int] | None] | None = None):
+    def __init__(self, joint_names, clock, take: Callable[[], tuple[bytes, int] | None] | None = None,
+                 running: Callable[[], bool] | None = None):
         self.joint_names = tuple(joint_names)
         self._clock = clock
         self._take = take
+        self._running = running
         self._entries: deque[_Entry] = deque(maxlen=KEPT)
         self.cond = threading.Condition()
         self.foreign = 0              # joint states decoded that were not this robot's or unreadable
@@ -103,6 +108,8 @@ class JointStateInbox:
         """Until ``predicate()`` (after taking what waits) or ``timeout`` s: poll the subscription, or wait on put."""
         deadline = time.monotonic() + timeout
         while True:
+            if self._running is not None and not self._running():
+                raise ShutDown(ShutDown.GENERIC)
             self._pull()
             with self.cond:
                 if predicate():

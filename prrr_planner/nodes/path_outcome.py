@@ -73,3 +73,11 @@ def ok_figures(job: PathJob, marks: list[float], motion: Motion, handover: HandO
             protocol.TAKES_OVER_AT: protocol.ns_key(handover.takeover_ns),
             "motion_min_dexterity": f"{motion.check.min_dexterity:.4f}",
             "peak_velocity_share": f"{shares[0]:.4f}", "peak_acceleration_share": f"{shares[1]:.4f}"}
+
+
+def shutdown_text(seq: int, exc: BaseException) -> str:
+    """The one line of path ``seq`` in hand when the node shut down (``exc``: what the step ran into)."""
+    if isinstance(exc, protocol.ShutDown) and exc.args and exc.args[0] != protocol.ShutDown.GENERIC:
+        return f"path {seq}: {exc.args[0]}; not published: the node is shutting down"
+    cause = "" if isinstance(exc, protocol.ShutDown) else f" ({type(exc).__name__} once shut down)"
+    return f"path {seq}: no outcome{cause}: the node shut down before it was answered"

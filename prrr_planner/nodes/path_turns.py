@@ -68,6 +68,7 @@ class PathTurns:
         self._busy = False                       # a path in hand (started, published or finishing)
         self._idle_work = False                  # the worker does the idle work
         self._started = None                     # started on the receiving thread, for the worker to finish
+        self._in_hand: PathJob | None = None     # the path the worker has in hand (for stop)
         self._running = True
         self._worker = threading.Thread(target=self._work, name=name, daemon=True)
         self._worker.start()
@@ -100,12 +101,17 @@ class PathTurns:
                 self._started = started
                 self.lock.notify()
 
-    def stop(self, timeout: float = 2.0) -> None:
-        """End the worker after what it has in hand (a started path is still finished)."""
+    def stop(self, timeout: float = 2.0) -> PathJob | None:
+        """End the worker after what it has in hand (a started path is still finished).
+
+        Returns the path the worker still has in hand after ``timeout`` s (it is a daemon: the process
+        may end without it), else None.
+        """
         with self.lock:
             self._running = False
             self.lock.notify()
         self._worker.join(timeout=timeout)
+        return self._in_hand if self._worker.is_alive() else None
 
     def _next(self):
         """(started path to finish, jobs to start, context), or None to end; with the lock held."""
@@ -134,10 +140,10 @@ class PathTurns:
             job = None
             try:
                 if started is not None:
-                    job = started.job
+                    job = self._in_hand = started.job
                     self.steps.finish(started)
                 elif batch:
-                    job = batch[-1]
+                    job = self._in_hand = batch[-1]
                     if len(batch) > 1:
                         self.steps.supersede(batch[:-1], job.seq)
                     started = self.steps.start(job, context)
@@ -150,6 +156,7 @@ class PathTurns:
             finally:
                 with self.lock:
                     self._busy = self._idle_work = False
+                    self._in_hand = None
 
     def _failed(self, job: PathJob | None, exc: Exception) -> None:
         try:

@@ -54,7 +54,6 @@ from prrr_planner.nodes.common import (
     PATHS,
     Diagnostics,
     SetupWatch,
-    ShutDown,
     declare,
     help_text,
     robot_id,
@@ -64,7 +63,14 @@ from prrr_planner.nodes.common import (
 from prrr_planner.nodes.conversions import MessageError, poses_from_path_arrays
 from prrr_planner.nodes.joint_state_inbox import IDLE_REFRESH_S, clock_problem
 from prrr_planner.nodes.markers import plan_markers
-from prrr_planner.nodes.path_outcome import PublishedPath, job_values, ok_figures, peak_shares, plan_figures
+from prrr_planner.nodes.path_outcome import (
+    PublishedPath,
+    job_values,
+    ok_figures,
+    peak_shares,
+    plan_figures,
+    shutdown_text,
+)
 from prrr_planner.nodes.path_turns import PathJob, PathTurns, Steps
 from prrr_planner.nodes.planner_settings import (
     DECLARED,
@@ -187,13 +193,9 @@ class PlannerNode(Node):
         Once the node is shut down (SIGINT, SIGTERM) nothing can be published: a path in hand gets one
         line on stderr, which says what its outcome would have been where that is known.
         """
-        if isinstance(exc, ShutDown) or not self.context.ok():
-            if job is None:
-                return
-            if isinstance(exc, ShutDown) and exc.args[0] != ShutDown.GENERIC:
-                shutdown_line(self, f"path {job.seq}: its outcome ({exc}) not published: the node is shutting down")
-            else:
-                shutdown_line(self, f"path {job.seq}: no outcome: the node shut down before it was answered")
+        if isinstance(exc, protocol.ShutDown) or not self.context.ok():
+            if job is not None:
+                shutdown_line(self, shutdown_text(job.seq, exc))
             return
         message = f"internal error {type(exc).__name__}: {exc}"
         if job is None:
@@ -359,7 +361,7 @@ class PlannerNode(Node):
     def _report(self, job: PathJob, outcome: protocol.Outcome, message: str, plan: Plan | None, extra=None) -> None:
         """The one outcome of path ``job``: diagnostics and one log line."""
         if not self.context.ok():                # neither the log line's /rosout copy nor the status can go out
-            raise ShutDown(f"{outcome.value}: {message}")
+            raise protocol.ShutDown(f"{outcome.value}: {message}")
         values = job_values(job, outcome, "" if outcome is protocol.Outcome.OK else message)
         if plan is not None:
             values.update(plan_figures(plan))
@@ -372,10 +374,15 @@ class PlannerNode(Node):
             self.get_logger().error(f"path {job.seq} refused: {message}")
         with self.turns.lock:
             self.turns.answered += 1
-        self.diagnostics.report(protocol.PATH_STATUS, outcome.level, message, values)
+        try:
+            self.diagnostics.report(protocol.PATH_STATUS, outcome.level, message, values)
+        except protocol.ShutDown:                # shut down since the check above: the log line went out
+            raise protocol.ShutDown(f"{outcome.value}, as logged above") from None
 
     def destroy_node(self):
-        self.turns.stop()
+        left = self.turns.stop()
+        if left is not None:                     # still planning or confirming: the process ends without it
+            shutdown_line(self, f"path {left.seq}: no outcome: the node stopped before it was answered")
         return super().destroy_node()
 
 

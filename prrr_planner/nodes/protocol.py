@@ -179,3 +179,12 @@ def parse_answer(values: dict, message: str) -> Answer | Unreadable | None:
         return Answer(key, True, takes_over, str(message))
     except Exception as exc:                  # values of any type from any node: never let one through
         return Unreadable(f"{type(exc).__name__}: {exc}")
+
+
+class ShutDown(Exception):  # noqa: N818 - reads as the condition it reports
+    """The node's context is shut down (SIGINT, SIGTERM): nothing more goes out, not even to /rosout.
+
+    Its text, if not :attr:`GENERIC`, says what became of the path in hand (what was not published).
+    """
+
+    GENERIC = "the node is shutting down"

@@ -56,7 +56,7 @@ class RobotLink:
                                                    callback_group=on_demand)
         self.sub_pose = node.create_subscription(PoseStamped, f"{controller}/end_effector_pose", unused,
                                                  LATEST, raw=True, callback_group=on_demand)
-        self.inbox = JointStateInbox(robot.config.joint_names, now_ns, taker(self.sub_joints))
+        self.inbox = JointStateInbox(robot.config.joint_names, now_ns, taker(self.sub_joints), node.context.ok)
         self.last_pose = LatestPose(self.sub_pose)
         self.watch = ExecutionWatch(self.tracker, self.inbox, report_execution)
         self.pub_trajectory = node.create_publisher(JointTrajectory, f"{controller}/joint_trajectory", TRAJECTORIES)
@@ -155,8 +155,12 @@ class RobotLink:
         wait_s = (handover.takeover_ns - self._now_ns()) * 1e-9 + settings.confirm_timeout
         sent = Watched(seq, key, handover.stamp_ns + round(handover.trajectory.duration * 1e9))
         before = self.tracker.sent.before
-        verdict = self.watch.confirm(sent, handover, wait_s, lambda: self.answers.refusal(key) is not None,
-                                     after_stall_s=settings.confirm_timeout)
+        try:
+            verdict = self.watch.confirm(sent, handover, wait_s, lambda: self.answers.refusal(key) is not None,
+                                         after_stall_s=settings.confirm_timeout)
+        except protocol.ShutDown:
+            raise protocol.ShutDown("its trajectory went to the controller, the joint states had not confirmed it "
+                                    "yet") from None
         if verdict is Verdict.TAKEN_OVER:
             return None
         if verdict is None:
