@@ -36,3 +36,17 @@ def test_stale_versions_go_and_the_current_one_is_marked_used(tmp_path):
 def test_without_a_cache_nothing_is_done(tmp_path):
     assert jit.prune_caches(keep=None, root=str(tmp_path)).removed == 0
     assert jit.prune_caches(keep=str(tmp_path / "x"), root=str(tmp_path / "missing")).removed == 0
+
+
+def test_a_linked_cache_is_left_and_only_regular_files_are_counted(tmp_path):
+    root, outside = tmp_path / "cache", tmp_path / "outside"
+    current = _subdir(root, "core-" + "a" * 16, 0.0)
+    target = _subdir(outside, "kept", 100.0, size=5000)
+    (root / ("core-" + "f" * 16)).symlink_to(target, target_is_directory=True)
+    os.utime(root / ("core-" + "f" * 16), (0, 0), follow_symlinks=False)
+    stale = _subdir(root, "core-" + "b" * 16, 100.0, size=700)
+    (stale / "link.nbc").symlink_to(target / "inner" / "k.nbc")       # 5000 bytes elsewhere, not freed here
+    os.utime(stale, (0, 0))
+    pruned = jit.prune_caches(keep=str(current), root=str(root))
+    assert (pruned.removed, pruned.bytes) == (1, 700)
+    assert (root / ("core-" + "f" * 16)).is_symlink() and (target / "inner" / "k.nbc").stat().st_size == 5000
