@@ -11,6 +11,8 @@ read-only package still compiles only once per user:
 The kernels go to a subdirectory of it named by a digest of the core's sources (:func:`sources_key`):
 numba checks a cached kernel against the time stamp of its own file only, so after an edit or an
 upgrade of one file the kernels of other files that call into it would load stale machine code.
+Importing the core marks its subdirectory used; :func:`prune_caches` (called by the planner node at start)
+removes the subdirectories of other versions unused for two weeks.
 
 numba raises at decoration time when none of them is writable; :func:`jit` then compiles without a
 cache (every process compiles again, about 9 s on the project machine) and warns once. If numba
