@@ -15,6 +15,7 @@ caches is gone), which is what a node that waits between paths sees.
 
     OMP_NUM_THREADS=1 python -m prrr_planner.tools.bench_motion_moving --cases 40
     OMP_NUM_THREADS=1 python -m prrr_planner.tools.bench_motion_moving --cases 40 --idle-ms 300
+    OMP_NUM_THREADS=1 python -m prrr_planner.tools.bench_motion_moving --cases 40 --idle-ms 300 --substeps 1
 """
 
 from __future__ import annotations
@@ -59,11 +60,15 @@ def timed_parts(times: dict[str, list[float]]) -> None:
         setattr(module, name, timed)
 
 
-def run(cases: int, idle_s: float, seed: int, warmup: int = 3) -> dict[str, list[float]]:
-    """Motions from a moving robot; per part the wall times [ms] of the timed cases (after ``warmup``)."""
+def run(cases: int, idle_s: float, seed: int, warmup: int = 3, substeps: int | None = None) -> dict[str, list[float]]:
+    """Motions from a moving robot; per part the wall times [ms] of the timed cases (after ``warmup``).
+
+    ``substeps``: the motion check's samples per segment (None: ``MotionSettings``' default).
+    """
     planner = RedundancyPlanner.from_files(default_robot_yaml(), default_map(3), time_budget=None, stagnation=8,
                                            stagnation_tol=1e-2, seed=seed)
-    robot, settings = planner.robot, MotionSettings()
+    robot = planner.robot
+    settings = MotionSettings() if substeps is None else MotionSettings(substeps=substeps)
     circles = feasible_circles(cases + warmup, 0.175, 221, 3, np.random.default_rng(seed))
     times: dict[str, list[float]] = defaultdict(list)
     timed_parts(times)
@@ -102,11 +107,14 @@ def main(argv=None) -> None:
     ap.add_argument("--cases", type=int, default=40, help="circles (default 40)")
     ap.add_argument("--idle-ms", type=float, default=0.0, help="sleep before each path, ms (default 0)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the centres and the optimizer")
+    ap.add_argument("--substeps", type=int, default=None,
+                    help=f"the motion check's samples per segment (default {MotionSettings().substeps})")
     args = ap.parse_args(argv)
-    times = run(args.cases, args.idle_ms / 1e3, args.seed)
+    times = run(args.cases, args.idle_ms / 1e3, args.seed, substeps=args.substeps)
     n = len(times["motion (the node's mark)"])
-    print(f"{n} motions from a moving robot (r = 3, 221-pose circles), {args.idle_ms:g} ms idle before each; "
-          "medians [p95], ms:")
+    substeps = MotionSettings().substeps if args.substeps is None else args.substeps
+    print(f"{n} motions from a moving robot (r = 3, 221-pose circles), {args.idle_ms:g} ms idle before each, "
+          f"{substeps} check samples a segment; medians [p95], ms:")
     for label, values in times.items():
         print(f"  {label:46s} {np.median(values):6.3f} [{np.percentile(values, 95):6.3f}]  ({len(values)} calls)")
 
