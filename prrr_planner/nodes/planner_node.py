@@ -382,7 +382,7 @@ class PlannerNode(Node):
     def destroy_node(self):
         left = self.turns.stop()
         if left is not None:                     # still planning or confirming: the process ends without it
-            shutdown_line(self, f"path {left.seq}: no outcome: the node stopped before it was answered")
+            shutdown_line(self, shutdown_text(left.seq, protocol.ShutDown(protocol.ShutDown.GENERIC)))
         return super().destroy_node()
 
 
