@@ -35,9 +35,21 @@ def first_sigint_stops(signum=None, frame=None) -> None:
     raise KeyboardInterrupt
 
 
+def _unraisable(info) -> None:
+    """The stop's KeyboardInterrupt raised inside a C callback (numba's cache notification while it compiles).
+
+    Python cannot raise it there: it would print "Exception ignored ... KeyboardInterrupt" with a traceback
+    and compile on. The stop was asked for, so the process ends here, as after any other Ctrl-C at start.
+    """
+    if _stopped and issubclass(info.exc_type, KeyboardInterrupt):
+        _exit_now(0)
+    sys.__unraisablehook__(info)
+
+
 def run_node(name: str) -> int:
     """Import ``prrr_planner.nodes.<name>`` and return its ``main()``; a Ctrl-C before it serves: 0."""
     signal.signal(signal.SIGINT, first_sigint_stops)
+    sys.unraisablehook = _unraisable
     try:
         code = importlib.import_module(f"prrr_planner.nodes.{name}").main()
     except BaseException:
